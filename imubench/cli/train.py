@@ -27,8 +27,9 @@ def _net_options(values) -> dict:
 
 
 @click.command("train")
-@click.option("--model", "-m", required=True, help="modela, modelb, modelc or gru (case-insensitive).")
-@click.option("--datasets", "-d", required=True, callback=csv_list, help="Comma-separated dataset specs, e.g. broad:train,repoimu:train.")
+@click.option("--model", "-m", default=None, help="modela, modelb, modelc, gru or grucf (case-insensitive); required unless --reproduce.")
+@click.option("--datasets", "-d", default=None, callback=csv_list,
+              help="Comma-separated dataset specs, e.g. broad:train,repoimu:train; required unless --reproduce.")
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder: best.pt, last.pt, log.csv, curve.png.")
 @click.option("--data-root", type=click.Path(file_okay=False), default=None, help="Folder holding the real datasets.")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
@@ -52,31 +53,49 @@ def _net_options(values) -> dict:
 @click.option("--tbptt", type=int, default=0, show_default=True, help="GRU: truncate backpropagation every N samples (0: off).")
 @click.option("--warmup", type=int, default=0, show_default=True, help="GRU: samples at the start of each sequence left out of the loss.")
 @click.option("--init-from-reference", is_flag=True, help="grucf: start each training sequence at its reference attitude.")
+@click.option("--burn-in", is_flag=True, help="grucf: start each training sequence from the state the current weights "
+                                               "reach over the trial before it (no gradient; once per epoch).")
 @click.option("--sequences-per-epoch", type=int, default=0, show_default=True, help="GRU: sequences per epoch (0: samples/seq-len).")
 @click.option("--synthetic", type=int, default=0, show_default=True, help="Add this many randomised synthetic training trials.")
 @click.option("--net", "net", multiple=True, metavar="KEY=VALUE", help="Network width, repeatable: --net lstm=16.")
 @click.option("--resume", is_flag=True, help="Continue from OUT/last.pt (same settings required).")
 @click.option("--lr-find", is_flag=True, help="Run the learning-rate range test (writes lr_find.png/.csv) and exit.")
 @click.option("--export", "export_to", type=click.Path(dir_okay=False), default=None, help="Copy the best checkpoint here when done.")
+@click.option("--reproduce", "reproduce_from", default=None, metavar="CHECKPOINT",
+              help="Re-run the training recorded in CHECKPOINT (a file, or modela/modelb/modelc/gru/grucf for the shipped "
+                   "weights) into OUT and compare; only --out, --data-root and --device apply. Exit 1 if the validation "
+                   "error differs by more than --tolerance.")
+@click.option("--tolerance", type=float, default=0.05, show_default=True,
+              help="--reproduce: allowed relative difference of the validation error.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
 @user_errors
 def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, loss, batch_size, lr, lr_schedule, weight_decay, grad_clip,
               device, seed, threads, val_fraction, val_trials, stride, windows_per_epoch, val_stride, seq_len,
-              tbptt, warmup, init_from_reference, sequences_per_epoch, synthetic, net, resume, lr_find, export_to, quiet) -> None:
+              tbptt, warmup, init_from_reference, burn_in, sequences_per_epoch, synthetic, net, resume, lr_find, export_to, reproduce_from, tolerance,
+              quiet) -> None:
     """Train Model A, B, C or the GRU on dataset trials; the best validation epoch is OUT/best.pt.
 
     Example: imubench train --model modelb --datasets broad:train,repoimu:train --epochs 50
     --loss qme --batch-size 500 --lr 0.00156 --device cpu --out weights/modelB
+
+    Check a shipped checkpoint: imubench train --reproduce modela --out results/reproduce/modela
     """
     from ..estimators.learned.checkpoint import CheckpointError
     from ..training.trainer import TrainConfig, export, train
+
+    if reproduce_from:
+        _reproduce(reproduce_from, out, data_root, device if device != "cpu" else None, tolerance)
+        return
+    if not model or not datasets:
+        raise click.UsageError("--model and --datasets are required (or use --reproduce CHECKPOINT)")
 
     cfg = TrainConfig(model=model, datasets=datasets, out=out, data_root=data_root, trials=trials, exclude=exclude, epochs=epochs, loss=loss,
                       batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, weight_decay=weight_decay,
                       grad_clip=grad_clip, device=device, seed=seed, threads=threads, val_fraction=val_fraction,
                       val_trials=val_trials, stride=stride, windows_per_epoch=windows_per_epoch, val_stride=val_stride,
                       seq_len=seq_len, tbptt=tbptt, warmup=warmup, init_from_reference=init_from_reference,
+                      burn_in=burn_in,
                       sequences_per_epoch=sequences_per_epoch, synthetic=synthetic, net=_net_options(net),
                       resume=resume, progress=not quiet, lr_find=lr_find,
                       command=shlex.join(command_line(ctx)))
@@ -93,6 +112,25 @@ def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, los
                   f"checkpoint {result['best']} ({result['training_seconds']:.0f} s of training)")
     if export_to:
         console.print(f"exported to {export(result['best'], export_to)}")
+
+
+def _reproduce(source: str, out: str, data_root: str | None, device: str | None, tolerance: float) -> None:
+    from ..estimators.learned.models import shipped_weights
+    from ..training.reproduce import reproduce
+
+    path = shipped_weights(source.strip().lower()) if source.strip().lower() in ("modela", "modelb", "modelc", "gru",
+                                                                                  "grucf") else source
+    err_console.print(f"re-running the training recorded in {path} into {out}", highlight=False)
+    r = reproduce(path, out, data_root=data_root, device=device,
+                  log=lambda s: err_console.print(s, highlight=False, soft_wrap=True))
+    rel = abs(r["difference_deg"]) / max(abs(r["original_val_deg"]), 1e-12)
+    console.print(f"{r['model']}: validation error recorded {r['original_val_deg']:.4f}° (epoch "
+                  f"{r['original_best_epoch']}), reproduced {r['reproduced_val_deg']:.4f}° (epoch "
+                  f"{r['reproduced_best_epoch']}), difference {r['difference_deg']:+.4f}° ({100 * rel:.2f} %); "
+                  f"weights {'bit-identical' if r['identical_weights'] else 'differ'}; trial lists "
+                  f"{'the same' if r['same_trials'] else 'DIFFER'}; {r['training_seconds']:.0f} s of training")
+    if rel > tolerance or not r["same_trials"]:
+        raise SystemExit(1)
 
 
 def register(main: click.Group) -> None:

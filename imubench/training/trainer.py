@@ -77,6 +77,7 @@ class TrainConfig:
     tbptt: int = 0                       # GRU: truncate backprop every this many samples (0: full sequence)
     warmup: int = 0                      # GRU: samples at the start of each sequence left out of the loss
     init_from_reference: bool = False    # grucf: start each training sequence at its reference attitude
+    burn_in: bool = False                # grucf: start each sequence from the state the current weights reach before it
     sequences_per_epoch: int = 0         # GRU: 0 -> (training samples) // seq_len
     synthetic: int = 0                   # extra randomised synthetic training trials
     net: dict[str, Any] = field(default_factory=dict)   # network constructor overrides (widths)
@@ -94,6 +95,8 @@ class TrainConfig:
             raise ValueError(f"lr_schedule must be 'constant' or 'cosine', got {self.lr_schedule!r}")
         if self.epochs < 1:
             raise ValueError("epochs must be >= 1")
+        if self.burn_in and (self.model != "grucf" or self.init_from_reference):
+            raise ValueError("burn_in is for grucf, and excludes init_from_reference")
 
     @property
     def is_sequence(self) -> bool:
@@ -151,7 +154,7 @@ class _WindowTask:
     def n_batches(self) -> int:
         return math.ceil(self.per_epoch / self.cfg.effective_batch_size)
 
-    def batches(self, rng: np.random.Generator) -> Iterator:
+    def batches(self, rng: np.random.Generator, net: torch.nn.Module | None = None) -> Iterator:
         order = rng.permutation(len(self.targets))[: self.per_epoch]
         bs = self.cfg.effective_batch_size
         for i in range(0, len(order), bs):
@@ -179,26 +182,52 @@ class _SequenceTask:
     def n_batches(self) -> int:
         return math.ceil(self.count / self.cfg.effective_batch_size)
 
-    def batches(self, rng: np.random.Generator) -> Iterator:
+    def batches(self, rng: np.random.Generator, net: torch.nn.Module | None = None) -> Iterator:
+        """Batches ``(acc, gyr, dt, q, valid, state)`` of the epoch; ``state`` is None (the network's
+        initial state) or, with ``burn_in``, the state ``net`` (as it is now) reaches before each sequence."""
         starts = self.data.sequence_starts(rng, self.cfg.seq_len, self.count)
+        states = self.prefix_states(net, starts) if self.cfg.burn_in else None
         bs = self.cfg.effective_batch_size
         for i in range(0, len(starts), bs):
             acc, gyr, dt, q, valid = self.data.sequence_batch(starts[i:i + bs], self.cfg.seq_len)
             valid[:, : self.cfg.warmup] = False
-            yield acc, gyr, dt, q, valid
+            state = None if states is None else tuple(torch.from_numpy(x[i:i + bs]) for x in states)
+            yield acc, gyr, dt, q, valid, state
+
+    def prefix_states(self, net: torch.nn.Module, starts: np.ndarray) -> list[np.ndarray]:
+        """grucf state (float32 arrays, one row per start) after running ``net`` without gradient
+        over its trial from the first sample up to, not including, each global index in ``starts``."""
+        p = self.data.p
+        rows: list[list[np.ndarray] | None] = [None] * len(starts)
+        with torch.no_grad():
+            for t0 in np.unique(p.start[starts]):
+                mine = np.flatnonzero(p.start[starts] == t0)
+                mine = mine[np.argsort(starts[mine], kind="stable")]
+                init = net.initial_state(torch.from_numpy(p.acc[t0:t0 + 1]).double())
+                state = [x[0].double().cpu().numpy().copy() for x in init]
+                k = t0
+                for j in mine:
+                    s = int(starts[j])
+                    if s > k:
+                        M.gatedcf_advance(net, p.acc[k:s], p.gyr[k:s], p.dt[k:s], state)
+                        k = s
+                    rows[j] = [x.copy() for x in state]
+        return [np.stack([r[i] for r in rows]).astype(np.float32) for i in range(len(rows[0]))]
 
     def loss(self, net: torch.nn.Module, batch, device: torch.device) -> torch.Tensor:
-        acc, gyr, dt, q, valid = (b.to(device) for b in batch)
-        pred, _ = net(acc, gyr, dt)
+        acc, gyr, dt, q, valid = (b.to(device) for b in batch[:5])
+        state = None if batch[5] is None else tuple(x.to(device) for x in batch[5])
+        pred, _ = net(acc, gyr, dt, state)
         return self.loss_fn(pred[valid], q[valid])
 
     def train_step(self, net: torch.nn.Module, batch, device: torch.device) -> torch.Tensor:
         """Forward and backward of one batch of sequences, truncated every ``tbptt`` samples
         (the state carries over, detached); the gradient is that of the loss over all valid samples."""
-        acc, gyr, dt, q, valid = (b.to(device) for b in batch)
+        acc, gyr, dt, q, valid = (b.to(device) for b in batch[:5])
         chunk = self.cfg.tbptt if 0 < self.cfg.tbptt < acc.shape[1] else acc.shape[1]
         n_valid = valid.sum().clamp_min(1)
-        state, total = None, torch.zeros((), device=device)
+        state = None if batch[5] is None else tuple(x.to(device) for x in batch[5])
+        total = torch.zeros((), device=device)
         if self.cfg.init_from_reference:
             if not hasattr(net, "initial_state"):
                 raise ValueError(f"init_from_reference needs a network with a settable initial attitude, not {self.cfg.model}")
@@ -390,7 +419,7 @@ def train(cfg: TrainConfig, log: Callable[[str], None] | None = None) -> dict[st
 
     if cfg.lr_find:
         rng = _seed_epoch(cfg, 1_000_000)  # a stream no training epoch uses
-        batches = (b for _ in range(1000) for b in task.batches(rng))
+        batches = (b for _ in range(1000) for b in task.batches(rng, net))
         res = find_lr(net, batches, lambda n, b: task.loss(n, b, device), iters=100)
         with open(out / "lr_find.csv", "w", newline="") as f:
             w = csv.writer(f)
@@ -431,7 +460,7 @@ def train(cfg: TrainConfig, log: Callable[[str], None] | None = None) -> dict[st
             net.train()
             bar.start_epoch(epoch, cfg.epochs)
             total, count = 0.0, 0
-            for batch in task.batches(rng):
+            for batch in task.batches(rng, net):
                 opt.zero_grad(set_to_none=True)
                 loss = task.train_step(net, batch, device)
                 if clip > 0:

@@ -128,3 +128,26 @@ def test_gatedcf_streaming_equals_full(tiny):
         a, st = net(acc[:, :7], gyr[:, :7], dt[:, :7])
         b, _ = net(acc[:, 7:], gyr[:, 7:], dt[:, 7:], st)
     torch.testing.assert_close(torch.cat([a, b], dim=1), full, rtol=0, atol=1e-12)
+
+
+def test_gatedcf_rest_bias_estimation_finds_gyro_bias():
+    """Untrained grucf at rest: the rest detector fires and the bias state converges to the gyro bias."""
+    from imubench.datasets.synthetic import SPECS, generate_trial
+    from imubench.estimators.learned.models import gatedcf_advance
+    spec = next(s for s in SPECS if s.name == "static_tilted_100hz")
+    trial = generate_trial(spec, 0, noise_free=True)
+    true_bias = np.array([0.01, -0.02, 0.005])          # rad/s, within the rest threshold
+    gyr = trial.gyr + true_bias
+    torch.manual_seed(0)
+    net = build_network("grucf", hidden=8)
+    with torch.no_grad():
+        state = [x[0].double().numpy().copy() for x in net.initial_state(torch.tensor(trial.acc[:1]))]
+    gatedcf_advance(net, trial.acc, gyr, trial.sensors().dt, state)
+    bias, t_rest = state[3], state[6]
+    assert t_rest[0] > 25.0                              # at rest after the first 1.5 s
+    np.testing.assert_allclose(bias, true_bias, atol=2e-4)
+    with torch.no_grad():                                # rest gain closed: the bias stays at zero
+        net.head.bias[1] = -30.0
+    state = [x[0].double().numpy().copy() for x in net.initial_state(torch.tensor(trial.acc[:1]))]
+    gatedcf_advance(net, trial.acc, gyr, trial.sensors().dt, state)
+    assert np.abs(state[3]).max() < 1e-3

@@ -122,3 +122,50 @@ def test_cli_train_and_errors(tmp_path):
     bad = runner.invoke(main, args[:-2] + ["--out", str(out), "--resume", "--lr", "0.1"])
     assert bad.exit_code == 2 and "other settings" in bad.output
     assert runner.invoke(main, ["train", "--model", "modeld", "--datasets", "synthetic", "--out", str(out)]).exit_code == 2
+
+
+def test_burn_in_states_equal_running_the_prefix(tmp_path):
+    """--burn-in: a sequence's start state is the state the network reaches over its trial before it."""
+    from imubench.datasets.base import load_dataset
+    from imubench.training.trainer import _SequenceTask
+    trials = load_dataset("synthetic", trials="slow_rotation_50hz,rotation_with_breaks_100hz")
+    data = TrainingSet(trials)
+    torch.manual_seed(1)
+    net = build_network("grucf", hidden=5)
+    with torch.no_grad():
+        net.head.weight.normal_(0, 0.5)
+    task = _SequenceTask(_cfg(tmp_path, "b", model="grucf", seq_len=30, burn_in=True), data)
+    starts = np.array([data.p.offsets[1] + 700, 0, 250, data.p.offsets[1], 251])
+    states = task.prefix_states(net, starts)
+    for j, s in enumerate(starts):
+        t0 = int(data.p.start[s])
+        acc, gyr, dt = (torch.from_numpy(getattr(data.p, f)[t0:s + 1]).double()[None] for f in ("acc", "gyr", "dt"))
+        with torch.no_grad():
+            init = net.double().initial_state(acc[:, 0])
+            ref = init if s == t0 else net(acc[:, :s - t0], gyr[:, :s - t0], dt[:, :s - t0])[1]
+        for got, want in zip(states, ref):
+            np.testing.assert_allclose(got[j], want[0].numpy(), rtol=1e-4, atol=1e-5)
+        net.float()
+    res = train(_cfg(tmp_path, "bi", model="grucf", net=dict(hidden=4), epochs=1, seq_len=40, warmup=5, burn_in=True,
+                     sequences_per_epoch=4, batch_size=4, loss="incl"))
+    assert np.isfinite(res["val_incl_deg"])
+    assert read_checkpoint(res["best"])["metadata"]["training"]["burn_in"] is True
+    with pytest.raises(ValueError, match="burn_in"):
+        _cfg(tmp_path, "x", model="gru", burn_in=True)
+
+
+def test_reproduce_repeats_a_recorded_training(tmp_path):
+    """`imubench train --reproduce CKPT` re-runs the recorded options: bit-identical weights, same error."""
+    from imubench.cli import main
+    from imubench.training.reproduce import recorded_config, reproduce
+    first = train(_cfg(tmp_path, "orig", epochs=2))
+    cfg = recorded_config(first["best"], tmp_path / "again")
+    assert cfg.out == str(tmp_path / "again") and cfg.epochs == 2 and cfg.net == {"lstm": 3, "dense": 8, "window": 20}
+    r = reproduce(first["best"], tmp_path / "again")
+    assert r["identical_weights"] and r["same_trials"] and r["difference_deg"] == 0.0
+    assert r["reproduced_best_epoch"] == r["original_best_epoch"]
+    res = CliRunner().invoke(main, ["train", "--reproduce", first["best"], "--out", str(tmp_path / "cli")])
+    assert res.exit_code == 0, res.output
+    assert "bit-identical" in res.output and "difference +0.0000°" in res.output
+    bad = CliRunner().invoke(main, ["train", "--out", str(tmp_path / "x")])
+    assert bad.exit_code != 0 and "--reproduce" in bad.output

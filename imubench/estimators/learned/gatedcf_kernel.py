@@ -49,20 +49,29 @@ def _rotate(q, v, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, fastmath=False)
-def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, tau_acc, max_rate, max_bias,
-                acc_scale, dt_scale, q, a_lp, h, bias):  # pragma: no cover - compiled
-    """Run the filter over (N, 3) acc m/s², gyr rad/s, dt (N,) s from state ``(q, a_lp, h, bias)``
-    (modified in place). Returns (N, 4) sensor -> earth quaternions (heading not yet removed)."""
+def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, cfg, acc_scale, dt_scale,
+                q, a_lp, h, bias, g_lp, s_lp, t_rest, t_mem):  # pragma: no cover - compiled
+    """Run the filter over (N, 3) acc m/s², gyr rad/s, dt (N,) s from state
+    ``(q, a_lp, h, bias, g_lp, s_lp, t_rest, t_mem)`` (modified in place; ``t_rest``, ``t_mem``
+    1-element arrays). ``cfg`` = ``[tau_acc, max_rate, max_bias, max_ki, tau_rest, rest_gyr,
+    rest_acc, rest_time, rest_memory, bias_forget]``.
+    Returns (N, 4) sensor -> earth quaternions (heading not yet removed)."""
+    tau_acc, max_rate, max_bias, max_ki, tau_rest = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4]
+    rest_gyr, rest_acc, rest_time, rest_memory, bias_forget = cfg[5], cfg[6], cfg[7], cfg[8], cfg[9]
     n = acc.shape[0]
     H = h.shape[0]
+    n_in = w_ih.shape[1]
     out = np.empty((n, 4))
-    x = np.empty(12)
+    x = np.empty(n_in)
     gi = np.empty(3 * H)
     gh = np.empty(3 * H)
+    o = np.empty(3)
     dq = np.empty(4)
+    qc = np.empty(4)
     tmp = np.empty(4)
     a_e = np.empty(3)
     v = np.empty(3)
+    es = np.empty(3)
     for k in range(n):
         d = dt[k]
         _exp_rotvec((gyr[k, 0] - bias[0]) * d, (gyr[k, 1] - bias[1]) * d, (gyr[k, 2] - bias[2]) * d, dq)
@@ -76,6 +85,21 @@ def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, tau_acc, m
             a_lp[i] += beta * (a_e[i] - a_lp[i])
         nl = max(math.sqrt(a_lp[0] ** 2 + a_lp[1] ** 2 + a_lp[2] ** 2), 1e-9)
         ux, uy, uz = a_lp[0] / nl, a_lp[1] / nl, a_lp[2] / nl
+        # error rotation vector: axis u × e_z = (uy, -ux, 0), |axis| = sin θ
+        sin_t = math.sqrt(uy * uy + ux * ux)
+        f = math.atan2(sin_t, uz) / max(sin_t, 1e-12)
+        ex, ey = uy * f, -ux * f
+        b_r = 1.0 - math.exp(-d / tau_rest)
+        dg2 = 0.0
+        da2 = 0.0
+        for i in range(3):
+            g_lp[i] += b_r * (gyr[k, i] - g_lp[i])
+            s_lp[i] += b_r * (acc[k, i] - s_lp[i])
+            dg2 += (gyr[k, i] - g_lp[i]) ** 2
+            da2 += (acc[k, i] - s_lp[i]) ** 2
+        dev_g, dev_a = math.sqrt(dg2), math.sqrt(da2)
+        t_rest[0] = t_rest[0] + d if (dev_g < rest_gyr and dev_a < rest_acc) else 0.0
+        rest = 1.0 if t_rest[0] >= rest_time else 0.0
         na = math.sqrt(acc[k, 0] ** 2 + acc[k, 1] ** 2 + acc[k, 2] ** 2)
         dev = math.sqrt((a_e[0] - a_lp[0]) ** 2 + (a_e[1] - a_lp[1]) ** 2 + (a_e[2] - a_lp[2]) ** 2)
         for i in range(3):
@@ -85,9 +109,12 @@ def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, tau_acc, m
         x[7], x[8], x[9] = ux, uy, uz
         x[10] = na * acc_scale - 1.0
         x[11] = dev * acc_scale
+        x[12] = dev_g
+        x[13] = dev_a * acc_scale
+        x[14] = rest
         for j in range(3 * H):
             s1 = b_ih[j]
-            for i in range(12):
+            for i in range(n_in):
                 s1 += w_ih[j, i] * x[i]
             gi[j] = s1
             s2 = b_hh[j]
@@ -99,21 +126,26 @@ def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, tau_acc, m
             z = _sigmoid(gi[H + j] + gh[H + j])
             nn_ = math.tanh(gi[2 * H + j] + r * gh[2 * H + j])
             h[j] = (1.0 - z) * nn_ + z * h[j]
-        o = np.empty(4)
-        for j in range(4):
+        for j in range(3):
             s = b_head[j]
             for i in range(H):
                 s += w_head[j, i] * h[i]
             o[j] = s
         rate = max_rate * _sigmoid(o[0])
+        if rest > 0.0:
+            t_mem[0] = min(t_mem[0] + d, rest_memory)
+        else:
+            t_mem[0] = t_mem[0] * math.exp(-d / bias_forget)
+        k_rest = rest * _sigmoid(o[1]) * d / max(t_mem[0], 1e-9)
+        k_i = max_ki * _sigmoid(o[2])
+        qc[0], qc[1], qc[2], qc[3] = q[0], -q[1], -q[2], -q[3]
+        v[0], v[1], v[2] = ex, ey, 0.0
+        _rotate(qc, v, es)
         for i in range(3):
-            bias[i] = max_bias * math.tanh(o[1 + i])
-        # axis = u × e_z = (uy, -ux, 0), |axis| = sin θ
-        sx, sy = uy, -ux
-        sin_t = math.sqrt(sx * sx + sy * sy)
-        theta = math.atan2(sin_t, uz)
-        f = (1.0 - math.exp(-rate * d)) * theta / max(sin_t, 1e-12)
-        _exp_rotvec(sx * f, sy * f, 0.0, dq)
+            b = bias[i] + k_rest * (g_lp[i] - bias[i]) - k_i * d * es[i]
+            bias[i] = min(max(b, -max_bias), max_bias)
+        c = 1.0 - math.exp(-rate * d)
+        _exp_rotvec(ex * c, ey * c, 0.0, dq)
         _qmul(dq, q, tmp)
         nq = math.sqrt(tmp[0] ** 2 + tmp[1] ** 2 + tmp[2] ** 2 + tmp[3] ** 2)
         for i in range(4):

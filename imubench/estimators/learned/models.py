@@ -247,12 +247,11 @@ class GRUStream:
 
 class GatedCFEstimator(_LearnedBase):
     """GRU-gated complementary filter trained by imubench (``grucf``; not from the paper): strapdown
-    integration corrected towards low-passed earth-frame gravity at a rate, and with a gyroscope
-    bias, that a GRU cell picks per sample. Causal; inference by a numba kernel (float64)."""
+    integration corrected towards low-passed earth-frame gravity, with rest and motion gyroscope-bias
+    estimation, at a rate and with bias gains that a GRU cell picks per sample. Causal; inference by
+    a numba kernel (float64)."""
 
     expected_failed_checks: ClassVar[dict[str, str]] = {
-        "check_static_tilt": "learned correction rate settles slowly at rest: ~1 deg left after 25 s",
-        "check_zero_gyro": "learned correction rate settles slowly at rest: ~1 deg left after 25 s",
         "check_rotation_tracked": "yaw-free output (ZYX yaw set to 0 by construction, as in the authors' code): the heading part of a rotation about a tilted axis is never followed, so total_aligned cannot be small",
     }
 
@@ -265,17 +264,26 @@ class GatedCFEstimator(_LearnedBase):
         self.weights = weights
 
     def _estimate(self, s: Sensors) -> np.ndarray:
-        from .gatedcf_kernel import gatedcf_run
-        from .networks import NORMALISATION
         net = self._net()
-        sd = {k: v.detach().cpu().double().numpy() for k, v in net.state_dict().items()}
         with torch.no_grad():
-            q0, a0, h0, b0 = (x[0].double().numpy().copy() for x in net.initial_state(torch.tensor(s.acc[:1])))
-        q = gatedcf_run(np.ascontiguousarray(s.acc, dtype=np.float64), np.ascontiguousarray(s.gyr, dtype=np.float64),
-                        np.ascontiguousarray(s.dt, dtype=np.float64), sd["cell.weight_ih"], sd["cell.weight_hh"],
-                        sd["cell.bias_ih"], sd["cell.bias_hh"], sd["head.weight"], sd["head.bias"], net.tau_acc,
-                        net.max_rate, net.max_bias, NORMALISATION["acc_scale"], NORMALISATION["dt_scale"], q0, a0, h0, b0)
-        return Q.remove_heading(q)
+            state = [x[0].double().numpy().copy() for x in net.initial_state(torch.tensor(s.acc[:1]))]
+        return Q.remove_heading(gatedcf_advance(net, s.acc, s.gyr, s.dt, state))
+
+
+def gatedcf_advance(net: torch.nn.Module, acc: np.ndarray, gyr: np.ndarray, dt: np.ndarray,
+                    state: list[np.ndarray]) -> np.ndarray:
+    """Run a :class:`~.networks.GatedCF` network's recursion (numba, float64) over ``acc`` (N, 3)
+    m/s², ``gyr`` (N, 3) rad/s, ``dt`` (N,) s from ``state`` (its eight arrays, float64, advanced
+    in place); returns the (N, 4) sensor -> earth quaternions (heading not removed)."""
+    from .gatedcf_kernel import gatedcf_run
+    from .networks import NORMALISATION
+    sd = {k: v.detach().cpu().double().numpy() for k, v in net.state_dict().items()}
+    cfg = np.array([net.tau_acc, net.max_rate, net.max_bias, net.max_ki, net.tau_rest, net.rest_gyr, net.rest_acc,
+                    net.rest_time, net.rest_memory, net.bias_forget])
+    return gatedcf_run(np.ascontiguousarray(acc, dtype=np.float64), np.ascontiguousarray(gyr, dtype=np.float64),
+                       np.ascontiguousarray(dt, dtype=np.float64), sd["cell.weight_ih"], sd["cell.weight_hh"],
+                       sd["cell.bias_ih"], sd["cell.bias_hh"], sd["head.weight"], sd["head.bias"], cfg,
+                       NORMALISATION["acc_scale"], NORMALISATION["dt_scale"], *state)
 
 
 class RIANNEstimator(Estimator):

@@ -273,43 +273,62 @@ def _rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
 
 
 class GatedCF(nn.Module):
-    """GRU-gated complementary filter (imubench's own design, not from the paper).
+    """GRU-gated complementary filter with rest and motion gyroscope-bias estimation (imubench's own
+    design, not from the paper).
 
     Strapdown gyroscope integration, corrected towards gravity as seen in a low-passed, earth-frame
-    accelerometer signal (as VQF does), with the correction rate and a gyroscope bias chosen at
-    every sample by a GRU cell. Per sample (``q`` sensor -> earth, ``dt`` s):
+    accelerometer signal (as VQF does); a gyroscope bias state is pulled towards the low-passed
+    gyroscope while a rest detector fires and, during motion, integrates the inclination error
+    (as Mahony's integral term). A GRU cell picks the correction rate and both bias gains at every
+    sample. Per sample (``q`` sensor -> earth, ``dt`` s):
 
     1. ``q ← q ⊗ exp((gyr - b)·dt/2)``; ``a_e = q ⊗ acc ⊗ q*`` (m/s², earth frame);
     2. ``a_lp ← a_lp + β(a_e - a_lp)``, ``β = 1 - exp(-dt/tau_acc)``; ``u = a_lp/|a_lp|``;
-    3. GRU cell on ``[acc/9.81, gyr, dt·100, u, |acc|/9.81 - 1, |a_e - a_lp|/9.81]`` -> rate
-       ``r = max_rate·sigmoid(·)`` (1/s) and bias ``b = max_bias·tanh(·)`` (rad/s, used next sample);
-    4. rotate ``q`` (and ``a_lp``) in the earth frame by ``α·θ`` about ``u × e_z``, ``θ`` = angle of
-       ``u`` from up, ``α = 1 - exp(-r·dt)``.
+       ``e`` = rotation vector (rad, horizontal, earth frame) that turns ``u`` onto up;
+    3. rest detector (VQF's rule and thresholds): ``g_lp``, ``s_lp`` = gyr, acc low-passed with
+       ``tau_rest``; at rest when ``|gyr - g_lp| < rest_gyr`` and ``|acc - s_lp| < rest_acc`` have
+       held for ``rest_time`` s;
+    4. GRU cell on ``[acc/9.81, gyr, dt·100, u, |acc|/9.81 - 1, |a_e - a_lp|/9.81, |gyr - g_lp|,
+       |acc - s_lp|/9.81, rest]`` -> correction rate ``r = max_rate·σ(o₀)`` (1/s), rest gain
+       ``k_r = σ(o₁)``, integral gain ``k_i = max_ki·σ(o₂)`` (1/s²);
+    5. ``b ← clip(b + rest·k_r·(dt/T)·(g_lp - b) - k_i·dt·(q* ⊗ e ⊗ q), ±max_bias)``, where ``T``
+       (s) is the rest time seen so far, capped at ``rest_memory`` and forgotten in motion with
+       time constant ``bias_forget`` (so the first rest averages quickly, like a Kalman update with
+       a large initial variance, and later rests average over ``rest_memory``);
+    6. rotate ``q`` (and ``a_lp``) in the earth frame by ``(1 - exp(-r·dt))·e``.
 
     The first sample sets ``q`` from the accelerometer (shortest arc) and ``a_lp = |acc|·up``.
-    Inputs and outputs as :class:`RiannGRU` (causal, stateful; state ``(q, a_lp, h, b)``).
-    Training runs a Python loop over samples; inference uses the numba kernel in
-    :mod:`.gatedcf_kernel`, which computes the same recursion.
+    Untrained (``r ≈ 1.3/s``, ``k_r ≈ 0.95``, ``k_i ≈ 0``) it is a complementary filter with rest
+    bias estimation. Inputs and outputs as :class:`RiannGRU` (causal, stateful; state
+    ``(q, a_lp, h, b, g_lp, s_lp, t_rest, T)``). Training runs a Python loop over samples; inference
+    uses the numba kernel in :mod:`.gatedcf_kernel`, which computes the same recursion.
     """
 
     arch = "grucf"
+    n_inputs: ClassVar[int] = 15
 
-    def __init__(self, hidden: int = 32, tau_acc: float = 3.0, max_rate: float = 5.0, max_bias: float = 0.05):
+    def __init__(self, hidden: int = 32, tau_acc: float = 3.0, max_rate: float = 5.0, max_bias: float = 0.1,
+                 max_ki: float = 0.05, tau_rest: float = 0.5, rest_gyr: float = 0.035, rest_acc: float = 0.5,
+                 rest_time: float = 1.5, rest_memory: float = 10.0, bias_forget: float = 100.0):
         super().__init__()
         self.hidden, self.tau_acc, self.max_rate, self.max_bias = hidden, float(tau_acc), float(max_rate), float(max_bias)
-        self.cell = nn.GRUCell(12, hidden)
-        self.head = nn.Linear(hidden, 4)
-        with torch.no_grad():  # start as a plain complementary filter: rate ≈ 1.3/s, no bias
+        self.max_ki, self.tau_rest, self.rest_gyr = float(max_ki), float(tau_rest), float(rest_gyr)
+        self.rest_acc, self.rest_time = float(rest_acc), float(rest_time)
+        self.rest_memory, self.bias_forget = float(rest_memory), float(bias_forget)
+        self.cell = nn.GRUCell(self.n_inputs, hidden)
+        self.head = nn.Linear(hidden, 3)
+        with torch.no_grad():  # start as a complementary filter with rest bias estimation
             self.head.weight.mul_(0.1)
-            self.head.bias.zero_()
-            self.head.bias[0] = -1.0
+            self.head.bias.copy_(torch.tensor([-1.0, 3.0, -4.0]))
 
     def config(self) -> dict[str, Any]:
-        return {"hidden": self.hidden, "tau_acc": self.tau_acc, "max_rate": self.max_rate, "max_bias": self.max_bias}
+        return {k: getattr(self, k) for k in ("hidden", "tau_acc", "max_rate", "max_bias", "max_ki", "tau_rest",
+                                              "rest_gyr", "rest_acc", "rest_time", "rest_memory", "bias_forget")}
 
     def initial_state(self, acc0: torch.Tensor, q0: torch.Tensor | None = None):
         """State before the first sample: attitude from its accelerometer reading ``acc0`` (B, 3)
-        m/s² (shortest arc to up), or ``q0`` (B, 4) when given (training from a known attitude)."""
+        m/s² (shortest arc to up), or ``q0`` (B, 4) when given (training from a known attitude);
+        no bias, low-passed gyroscope 0, low-passed accelerometer ``acc0``, no rest seen."""
         n0 = acc0.norm(dim=-1, keepdim=True).clamp_min(1e-9)
         a0 = acc0 / n0
         up = torch.zeros_like(a0)
@@ -321,38 +340,51 @@ class GatedCF(nn.Module):
             q = TQ.normalize(q0)
             a_lp = up * 9.81
         zeros = acc0.new_zeros(acc0.shape[0], 3)
-        return q, a_lp, acc0.new_zeros(acc0.shape[0], self.hidden), zeros
+        return (q, a_lp, acc0.new_zeros(acc0.shape[0], self.hidden), zeros, zeros.clone(), acc0.clone(),
+                acc0.new_zeros(acc0.shape[0], 1), acc0.new_zeros(acc0.shape[0], 1))
 
     def forward(self, acc: torch.Tensor, gyr: torch.Tensor, dt: torch.Tensor, state=None):
         """``acc``, ``gyr`` (B, T, 3), ``dt`` (B, T) s -> (yaw-free quaternions (B, T, 4), state)."""
         if acc.ndim != 3 or acc.shape[-1] != 3 or gyr.shape != acc.shape or dt.shape != acc.shape[:2]:
             raise ValueError(f"grucf: expected acc, gyr (B, T, 3) and dt (B, T), got {tuple(acc.shape)}, "
                              f"{tuple(gyr.shape)}, {tuple(dt.shape)}")
-        q, a_lp, h, bias = self.initial_state(acc[:, 0]) if state is None else state
+        q, a_lp, h, bias, g_lp, s_lp, t_rest, t_mem = self.initial_state(acc[:, 0]) if state is None else state
         up = acc.new_tensor([0.0, 0.0, 1.0]).expand(acc.shape[0], 3)
         s_acc, s_dt = NORMALISATION["acc_scale"], NORMALISATION["dt_scale"]
         outs = []
         for k in range(acc.shape[1]):
-            a, d = acc[:, k], dt[:, k:k + 1]
-            q = TQ.normalize(TQ.mul(q, _exp_rotvec((gyr[:, k] - bias) * d)))
+            a, w, d = acc[:, k], gyr[:, k], dt[:, k:k + 1]
+            q = TQ.normalize(TQ.mul(q, _exp_rotvec((w - bias) * d)))
             a_e = _rotate(q, a)
             a_lp = a_lp + (1.0 - torch.exp(-d / self.tau_acc)) * (a_e - a_lp)
             u = a_lp / a_lp.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-            x = torch.cat([a * s_acc, gyr[:, k], d * s_dt, u, a.norm(dim=-1, keepdim=True) * s_acc - 1.0,
-                           (a_e - a_lp).norm(dim=-1, keepdim=True) * s_acc], dim=-1)
+            axis = torch.linalg.cross(u, up)                                  # |axis| = sin θ
+            sin_t = axis.norm(dim=-1, keepdim=True)
+            err = axis * (torch.atan2(sin_t, u[:, 2:3]) / sin_t.clamp_min(1e-12))
+            b_r = 1.0 - torch.exp(-d / self.tau_rest)
+            g_lp = g_lp + b_r * (w - g_lp)
+            s_lp = s_lp + b_r * (a - s_lp)
+            dev_g = (w - g_lp).norm(dim=-1, keepdim=True)
+            dev_a = (a - s_lp).norm(dim=-1, keepdim=True)
+            still = (dev_g < self.rest_gyr) & (dev_a < self.rest_acc)
+            t_rest = torch.where(still, t_rest + d, torch.zeros_like(t_rest))
+            rest = (t_rest >= self.rest_time).to(acc.dtype)
+            x = torch.cat([a * s_acc, w, d * s_dt, u, a.norm(dim=-1, keepdim=True) * s_acc - 1.0,
+                           (a_e - a_lp).norm(dim=-1, keepdim=True) * s_acc, dev_g, dev_a * s_acc, rest], dim=-1)
             h = self.cell(x, h)
             out = self.head(h)
             rate = self.max_rate * torch.sigmoid(out[:, :1])
-            bias = self.max_bias * torch.tanh(out[:, 1:])
-            axis = torch.linalg.cross(u, up)                                  # |axis| = sin θ
-            sin_t = axis.norm(dim=-1, keepdim=True)
-            theta = torch.atan2(sin_t, u[:, 2:3])
-            corr = _exp_rotvec(axis * ((1.0 - torch.exp(-rate * d)) * theta / sin_t.clamp_min(1e-12)))
+            t_mem = torch.where(rest > 0, (t_mem + d).clamp_max(self.rest_memory), t_mem * torch.exp(-d / self.bias_forget))
+            k_rest = rest * torch.sigmoid(out[:, 1:2]) * d / t_mem.clamp_min(1e-9)
+            k_i = self.max_ki * torch.sigmoid(out[:, 2:3])
+            bias = bias + k_rest * (g_lp - bias) - k_i * d * _rotate(TQ.conj(q), err)
+            bias = bias.clamp(-self.max_bias, self.max_bias)
+            corr = _exp_rotvec(err * (1.0 - torch.exp(-rate * d)))
             q = TQ.normalize(TQ.mul(corr, q))
             a_lp = _rotate(corr, a_lp)
             outs.append(q)
         qs = torch.stack(outs, dim=1)
-        return TQ.normalize(TQ.remove_heading(qs)), (q, a_lp, h, bias)
+        return TQ.normalize(TQ.remove_heading(qs)), (q, a_lp, h, bias, g_lp, s_lp, t_rest, t_mem)
 
 
 NETWORKS: dict[str, type[nn.Module]] = {cls.arch: cls for cls in (ModelA, ModelB, ModelC, RiannGRU, GatedCF)}
