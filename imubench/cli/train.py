@@ -74,7 +74,7 @@ def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, los
               device, seed, threads, val_fraction, val_trials, stride, windows_per_epoch, val_stride, seq_len,
               tbptt, warmup, init_from_reference, burn_in, sequences_per_epoch, synthetic, net, resume, lr_find, export_to, reproduce_from, tolerance,
               quiet) -> None:
-    """Train Model A, B, C or the GRU on dataset trials; the best validation epoch is OUT/best.pt.
+    """Train Model A, B, C, the GRU or grucf on dataset trials; the best validation epoch is OUT/best.pt.
 
     Example: imubench train --model modelb --datasets broad:train,repoimu:train --epochs 50
     --loss qme --batch-size 500 --lr 0.00156 --device cpu --out weights/modelB
