@@ -193,8 +193,8 @@ class GRUEstimator(_LearnedBase):
     """RIANN-style GRU trained by imubench: causal, stateful, inputs acc, gyr and dt per sample."""
 
     expected_failed_checks: ClassVar[dict[str, str]] = {
-        "check_static_tilt": "shipped GRU (12 min CPU training, still improving) leaves ~2-3 deg at rest",
-        "check_zero_gyro": "shipped GRU (12 min CPU training, still improving) leaves ~2-3 deg at rest",
+        "check_static_tilt": "shipped GRU (24 min CPU training, 286 and 100 Hz data only) leaves 4.3 deg at rest at 50 Hz",
+        "check_zero_gyro": "shipped GRU (24 min CPU training) leaves 1.2 deg at rest with an exact-zero gyroscope",
         "check_rotation_tracked": "yaw-free output (ZYX yaw set to 0 by construction, as in the authors' code): the heading part of a rotation about a tilted axis is never followed, so total_aligned cannot be small",
     }
 
