@@ -214,19 +214,23 @@ class _SequenceTask:
                     rows[j] = [x.copy() for x in state]
         return [np.stack([r[i] for r in rows]).astype(np.float32) for i in range(len(rows[0]))]
 
-    def loss(self, net: torch.nn.Module, batch, device: torch.device) -> torch.Tensor:
-        acc, gyr, dt, q, valid = (b.to(device) for b in batch[:5])
+    @staticmethod
+    def _on(batch, device: torch.device):
+        """A batch's tensors and start state (or None) on ``device``."""
         state = None if batch[5] is None else tuple(x.to(device) for x in batch[5])
+        return (*(b.to(device) for b in batch[:5]), state)
+
+    def loss(self, net: torch.nn.Module, batch, device: torch.device) -> torch.Tensor:
+        acc, gyr, dt, q, valid, state = self._on(batch, device)
         pred, _ = net(acc, gyr, dt, state)
         return self.loss_fn(pred[valid], q[valid])
 
     def train_step(self, net: torch.nn.Module, batch, device: torch.device) -> torch.Tensor:
         """Forward and backward of one batch of sequences, truncated every ``tbptt`` samples
         (the state carries over, detached); the gradient is that of the loss over all valid samples."""
-        acc, gyr, dt, q, valid = (b.to(device) for b in batch[:5])
+        acc, gyr, dt, q, valid, state = self._on(batch, device)
         chunk = self.cfg.tbptt if 0 < self.cfg.tbptt < acc.shape[1] else acc.shape[1]
         n_valid = valid.sum().clamp_min(1)
-        state = None if batch[5] is None else tuple(x.to(device) for x in batch[5])
         total = torch.zeros((), device=device)
         if self.cfg.init_from_reference:
             if not hasattr(net, "initial_state"):
