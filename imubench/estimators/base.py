@@ -70,15 +70,23 @@ class Estimator:
         return {k: p.default for k, p in sig.parameters.items()
                 if k != "self" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
 
+    @classmethod
+    def check_param_names(cls, names: Any, label: str | None = None) -> None:
+        """Raise ``ValueError`` naming every entry of ``names`` that is not an ``__init__`` parameter."""
+        valid = cls.param_defaults()
+        unknown = sorted(set(names) - set(valid))
+        if unknown:
+            what = "parameter" if len(unknown) == 1 else "parameters"
+            raise ValueError(f"estimator '{label or cls.name}' has no {what} {', '.join(map(repr, unknown))}; "
+                             f"parameters: {', '.join(valid) or 'none'}")
+
     def get_params(self) -> dict[str, Any]:
         """Current parameters (the ``__init__`` arguments), JSON-friendly."""
         return {k: getattr(self, k) for k in self.param_defaults()}
 
     def set_params(self, **params: Any) -> "Estimator":
-        valid = self.param_defaults()
+        self.check_param_names(params, self.name)
         for k, v in params.items():
-            if k not in valid:
-                raise ValueError(f"estimator '{self.name}' has no parameter '{k}'; parameters: {', '.join(valid) or 'none'}")
             setattr(self, k, v)
         return self
 
@@ -110,13 +118,9 @@ class Estimator:
         equals ``self.clone(**settings[p]).estimate(trial)``. Compiled filters override
         ``_estimate_grid(sensors_list, params_list)`` to run everything in one call.
         """
-        valid = self.param_defaults()
         params = []
         for change in settings:
-            unknown = set(change) - set(valid)
-            if unknown:
-                raise ValueError(f"estimator '{self.name}' has no parameter(s) {', '.join(sorted(unknown))}; "
-                                 f"parameters: {', '.join(valid) or 'none'}")
+            self.check_param_names(change, self.name)
             params.append({**self.get_params(), **change})
         sensors = []
         for trial in trials:
@@ -170,11 +174,7 @@ def estimator_class(name: str) -> type[Estimator]:
 def get_estimator(name: str, **params: Any) -> Estimator:
     """An estimator instance: registered ``name`` and parameters (unknown parameters raise)."""
     cls = estimator_class(name)
-    valid = cls.param_defaults()
-    unknown = set(params) - set(valid)
-    if unknown:
-        raise ValueError(f"estimator '{canonical_name(name)}' has no parameter(s) {', '.join(sorted(unknown))}; "
-                         f"parameters: {', '.join(valid) or 'none'}")
+    cls.check_param_names(params, canonical_name(name))
     est = cls(**params)
     est.name = canonical_name(name)
     return est

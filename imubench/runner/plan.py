@@ -38,12 +38,9 @@ class EstimatorSpec:
     def make(name: str, params: dict[str, Any] | None = None, label: str | None = None) -> "EstimatorSpec":
         key = canonical_name(name)
         cls = estimator_class(key)
+        cls.check_param_names(params or {}, key)
         defaults = cls.param_defaults()
-        full = dict(defaults)
-        for k, v in (params or {}).items():
-            if k not in defaults:
-                raise ValueError(f"estimator '{key}' has no parameter '{k}'; parameters: {', '.join(defaults) or 'none'}")
-            full[k] = v
+        full = {**defaults, **(params or {})}
         return EstimatorSpec(key, tuple(sorted(full.items())), label or params_label(key, full, defaults))
 
 

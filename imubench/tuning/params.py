@@ -35,11 +35,10 @@ def validate_params(params: Mapping[str, Mapping[str, Any]], source: str = "para
         cls = estimator_class(name)  # UnknownNameError lists the valid names
         if not isinstance(p, Mapping):
             raise ValueError(f"{source}: parameters of '{name}' must be a mapping, got {type(p).__name__}")
-        valid = cls.param_defaults()
-        unknown = set(p) - set(valid)
-        if unknown:
-            raise ValueError(f"{source}: estimator '{name}' has no parameter(s) {', '.join(sorted(unknown))}; "
-                             f"parameters: {', '.join(valid) or 'none'}")
+        try:
+            cls.check_param_names(p, name)
+        except ValueError as exc:
+            raise ValueError(f"{source}: {exc}") from None
         out[canonical_name(name)] = dict(p)
     return out
 

@@ -190,11 +190,7 @@ def grid_search(estimator: str, trials: Sequence[Trial], axes: Mapping[str, Sequ
     overlap = set(axes) & set(fixed)
     if overlap:
         raise ValueError(f"parameter(s) both fixed and on the grid: {', '.join(sorted(overlap))}")
-    valid = est.param_defaults()
-    unknown = set(axes) - set(valid)
-    if unknown:
-        raise ValueError(f"estimator '{est.name}' has no parameter(s) {', '.join(sorted(unknown))}; "
-                         f"parameters: {', '.join(valid)}")
+    est.check_param_names(axes, est.name)
     if not trials:
         raise ValueError("no trials to tune on")
     metrics = reported_metrics(est, trials)

@@ -156,3 +156,21 @@ def test_check_estimator_reports_all_checks():
     assert status["check_rotation_tracked"] == "xfailed"
     assert status["check_heading_north"] == "skipped"
     assert status["check_static_tilt"] == "passed"
+
+
+def test_unknown_parameter_names_are_all_reported_by_every_entry_point():
+    """One check (``Estimator.check_param_names``) behind get_estimator, set_params, estimate_grid,
+    the planner and parameter files: every unknown name is listed, with the valid ones."""
+    from imubench.estimators import get_estimator
+    from imubench.runner.plan import EstimatorSpec
+    from imubench.tuning.params import validate_params
+    calls = [lambda: get_estimator("madgwick", gamma=1, zeta=2),
+             lambda: get_estimator("madgwick").set_params(gamma=1, zeta=2),
+             lambda: get_estimator("madgwick").estimate_grid([], [{"gamma": 1, "zeta": 2}]),
+             lambda: EstimatorSpec.make("madgwick", {"gamma": 1, "zeta": 2}),
+             lambda: validate_params({"madgwick": {"gamma": 1, "zeta": 2}}, source="p.json")]
+    for call in calls:
+        with pytest.raises(ValueError, match=r"estimator 'madgwick' has no parameters 'gamma', 'zeta'; parameters: beta"):
+            call()
+    with pytest.raises(ValueError, match=r"^p\.json: "):
+        validate_params({"madgwick": {"gamma": 1}}, source="p.json")
