@@ -77,6 +77,18 @@ def _unterminated(path: Path) -> bool:
         return fh.read(1) not in (b"\n", b"\r")
 
 
+def _checked_rows(path: Path, df: pd.DataFrame, sep: str, skip: int, comment: str | None
+                  ) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """Rows of a parsed table after the field-count check, the unterminated last line dropped
+    (and counted in the returned notes)."""
+    _check_field_counts(path, sep, skip, comment, len(df))
+    notes: dict[str, Any] = {}
+    if len(df) and _unterminated(path):
+        df = df.iloc[:-1]
+        notes["unterminated_last_line_dropped"] = 1
+    return df, notes
+
+
 def _check_field_counts(path: Path, sep: str, skip: int, comment: str | None, n_rows: int) -> None:
     """Every data line must have as many fields as the others: pandas silently pads a line with a
     missing field, which would shift the columns after it (the unterminated last line excepted:
@@ -123,11 +135,7 @@ def _read_csv_fast(path, columns, sep, skiprows, header, allow_nan, integer, ext
             return None
         df = df.iloc[:, :len(columns)]
         df.columns = list(columns)
-    _check_field_counts(path, sep, skiprows + int(header), comment, len(df))
-    notes: dict[str, Any] = {}
-    if len(df) and _unterminated(path):
-        df = df.iloc[:-1]
-        notes["unterminated_last_line_dropped"] = 1
+    df, notes = _checked_rows(path, df, sep, skiprows + int(header), comment)
     if len(df) == 0:
         return None
     out = CsvColumns(notes=notes)
@@ -199,11 +207,7 @@ def read_csv_numeric(path: Path, columns: Sequence[str], *, sep: str = ",", skip
             raise DatasetFormatError(path, "file", f"expected {len(columns)} columns, found {df.shape[1]}")
         df = df.iloc[:, :len(columns)]
         df.columns = list(columns)
-    _check_field_counts(path, sep, skiprows + int(header), comment, len(df))
-    notes: dict[str, Any] = {}
-    if len(df) and _unterminated(path):
-        df = df.iloc[:-1]
-        notes["unterminated_last_line_dropped"] = 1
+    df, notes = _checked_rows(path, df, sep, skiprows + int(header), comment)
     if len(df) == 0:
         raise DatasetFormatError(path, "file", "no data rows")
     out = CsvColumns(notes=notes)
