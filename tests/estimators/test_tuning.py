@@ -95,13 +95,15 @@ def _result(errors: np.ndarray) -> TuneResult:
                       errors=errors[:, :, None], default_params={"g": -1}, default_errors=np.full((t, 1), 9.0))
 
 
+#: rows: settings, columns: trials
+KNOWN_TABLE = np.array([[1.0, 5.0, 5.0],
+                        [3.0, 3.0, 3.0],
+                        [5.0, 1.0, 2.0],
+                        [9.0, 9.0, 0.5]])
+
+
 def test_strategies_on_a_known_table():
-    # rows: settings, columns: trials
-    e = np.array([[1.0, 5.0, 5.0],
-                  [3.0, 3.0, 3.0],
-                  [5.0, 1.0, 2.0],
-                  [9.0, 9.0, 0.5]])
-    r = _result(e)
+    r = _result(KNOWN_TABLE)
     assert r.choice("tagp") == [2, 2, 2]                # means 3.67, 3.0, 2.67, 6.17
     assert r.choice("per_trial") == [0, 2, 3]
     assert r.choice("loto")[0] == 2                      # without t0: means 5, 3, 1.5, 4.75
@@ -113,11 +115,7 @@ def test_strategies_on_a_known_table():
 
 
 def test_loto_ties_go_to_the_first_setting():
-    e = np.array([[1.0, 5.0, 5.0],
-                  [3.0, 3.0, 3.0],
-                  [5.0, 1.0, 2.0],
-                  [9.0, 9.0, 0.5]])
-    r = _result(e)
+    r = _result(KNOWN_TABLE)
     # without t1: (t0, t2) means 3.0, 3.0, 3.5, 4.75 -> setting 0; without t2: 3.0, 3.0, 3.0, 9.0 -> setting 0
     assert r.choice("loto")[1:] == [0, 0]
     assert r.table("loto")[1]["inclination"] == 5.0
