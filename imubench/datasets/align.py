@@ -14,6 +14,7 @@ Both use sensor data of the trial itself, so they are applied only where a datas
 (documented per dataset in docs/datasets.md) and every estimate is recorded in the trial's
 ``meta``. :func:`consistency` is the diagnostic that tells whether a reference agrees with the
 gyroscope and accelerometer at all (used by adapters' meta and ``imubench datasets verify``).
+:func:`slerp_resample` puts a reference sampled on its own clock onto the IMU time base.
 """
 from __future__ import annotations
 
@@ -22,10 +23,10 @@ from typing import Any
 import numpy as np
 
 from ..core import quat as Q
+from ..core.constants import NOMINAL_GRAVITY
 
-GRAVITY = 9.81
 
-__all__ = ["reference_rate", "kabsch", "estimate_body_alignment", "estimate_level", "consistency"]
+__all__ = ["reference_rate", "kabsch", "estimate_body_alignment", "estimate_level", "consistency", "slerp_resample"]
 
 
 def reference_rate(t: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -114,7 +115,7 @@ def estimate_body_alignment(t: np.ndarray, gyr: np.ndarray, q: np.ndarray, *, ma
 
 
 def _static_mask(acc: np.ndarray, gyr: np.ndarray, acc_tol: float = 0.3, gyr_tol: float = 0.2) -> np.ndarray:
-    return (np.abs(np.linalg.norm(acc, axis=1) - GRAVITY) < acc_tol) & (np.linalg.norm(gyr, axis=1) < gyr_tol)
+    return (np.abs(np.linalg.norm(acc, axis=1) - NOMINAL_GRAVITY) < acc_tol) & (np.linalg.norm(gyr, axis=1) < gyr_tol)
 
 
 def estimate_level(q: np.ndarray, acc: np.ndarray, gyr: np.ndarray, *, min_static: int = 50
@@ -167,4 +168,33 @@ def consistency(t: np.ndarray, gyr: np.ndarray, acc: np.ndarray, q: np.ndarray) 
     qb, rec = estimate_body_alignment(t, gyr, q, min_excitation=0.1)
     if qb is not None:
         out["misalignment_deg"] = rec["angle_deg"]
+    return out
+
+
+def slerp_resample(t_src: np.ndarray, q_src: np.ndarray, t_dst: np.ndarray, max_gap: float) -> np.ndarray:
+    """Reference quaternions at ``t_dst`` by slerp between the bracketing samples of ``t_src``.
+
+    NaN where ``t_dst`` lies outside ``[t_src[0], t_src[-1]]``, where a bracketing sample is NaN,
+    or where the bracketing samples are more than ``max_gap`` seconds apart. Times in seconds.
+    """
+    n = len(t_dst)
+    out = np.full((n, 4), np.nan)
+    if len(t_src) < 2:
+        return out
+    j = np.searchsorted(t_src, t_dst, side="right")
+    inside = (t_dst >= t_src[0]) & (t_dst <= t_src[-1])
+    j = np.clip(j, 1, len(t_src) - 1)
+    t0, t1 = t_src[j - 1], t_src[j]
+    ok = inside & ((t1 - t0) <= max_gap)
+    q0, q1 = q_src[j - 1], q_src[j]
+    ok &= np.all(np.isfinite(q0), axis=1) & np.all(np.isfinite(q1), axis=1)
+    # exact hits on a sample whose neighbour is missing keep that sample
+    hit0 = inside & (t_dst == t0) & np.all(np.isfinite(q0), axis=1)
+    hit1 = inside & (t_dst == t1) & np.all(np.isfinite(q1), axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = np.where(t1 > t0, (t_dst - t0) / np.where(t1 > t0, t1 - t0, 1.0), 0.0)
+    if ok.any():
+        out[ok] = Q.slerp(q0[ok], q1[ok], u[ok])
+    out[hit0 & ~ok] = q0[hit0 & ~ok]
+    out[hit1 & ~ok] = q1[hit1 & ~ok]
     return out

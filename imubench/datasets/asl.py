@@ -25,10 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from ..core.trial import Trial
-from .align import consistency
+from .align import consistency, slerp_resample
 from .base import register_dataset
-from .common import (CatalogAdapter, check_finite, check_time, drop_duplicate_rows, read_csv_numeric,
-                     reference_quaternions, slerp_resample)
+from .catalog_adapter import CatalogAdapter
+from .cleanup import check_finite, check_time, drop_duplicate_rows, reference_quaternions
+from .readers import read_csv_numeric, require_file
 
 IMU_COLUMNS = ("timestamp", "w_RS_S_x", "w_RS_S_y", "w_RS_S_z", "a_RS_S_x", "a_RS_S_y", "a_RS_S_z")
 GT_COLUMNS = ("timestamp", "q_RS_w", "q_RS_x", "q_RS_y", "q_RS_z")
@@ -86,7 +87,6 @@ class _ASLAdapter(CatalogAdapter):
     def load_trial(self, name: str) -> Trial:
         e = self._lookup(name)
         t, gyr, acc, t0, cleanup = read_imu0(e["imu"])
-        from .common import require_file
         t_gt, q_gt, rec = read_pose_table(require_file(e["gt"], f"{self.name} ground truth"), t0)
         period = float(np.median(np.diff(t_gt)))
         q = slerp_resample(t_gt, q_gt, t, max_gap=GAP_PERIODS * period)

@@ -21,7 +21,7 @@ from ..core.names import UnknownNameError, canonical_name
 from ..core.registry import Registry
 
 __all__ = [
-    "DatasetAdapter", "DataNotFoundError", "register_dataset", "get_dataset", "list_datasets",
+    "DatasetAdapter", "DataNotFoundError", "DatasetFormatError", "register_dataset", "get_dataset", "list_datasets",
     "load_dataset", "resolve_data_root", "parse_dataset_spec", "select_trials",
 ]
 
@@ -31,6 +31,14 @@ DATA_ENV = "IMUBENCH_DATA"
 
 class DataNotFoundError(FileNotFoundError):
     """A dataset's files are not where the data root says; the message says where it looked."""
+
+
+class DatasetFormatError(ValueError):
+    """A dataset file is unreadable, incomplete or inconsistent; names file and field."""
+
+    def __init__(self, path: str | os.PathLike, field: str, message: str):
+        self.path, self.field = str(path), field
+        super().__init__(f"{path}: field '{field}': {message}")
 
 
 class DatasetAdapter:

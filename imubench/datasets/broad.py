@@ -17,9 +17,10 @@ from typing import Any
 import numpy as np
 
 from ..core.trial import Trial
-from .base import register_dataset
-from .common import (CatalogAdapter, DatasetFormatError, as_matrix, check_finite, leading_number, read_hdf5_arrays,
-                     read_mat, reference_quaternions)
+from .base import DatasetFormatError, register_dataset
+from .catalog_adapter import CatalogAdapter, leading_number
+from .cleanup import check_finite, reference_quaternions
+from .readers import as_matrix, read_hdf5_arrays, read_mat
 
 KEYS = ("imu_gyr", "imu_acc", "imu_mag", "opt_quat", "movement")
 FORMATS = ("hdf5", "mat")

@@ -30,9 +30,10 @@ from typing import Any, Callable
 
 from .base import DataNotFoundError, dataset_class, resolve_data_root
 from .config import dataset_entry
+from .readers import sha256_file
 
 __all__ = ["Download", "FetchError", "ChecksumError", "UnsafeArchiveError", "FetchUnavailableError", "download",
-           "extract_archive", "fetch_dataset", "sha256_file"]
+           "extract_archive", "fetch_dataset"]
 
 MAX_TOTAL_BYTES = 200 * 2**30     # no dataset of the paper comes near 200 GiB unpacked
 MAX_MEMBERS = 500_000
@@ -80,14 +81,6 @@ class Download:
     def filename(self) -> str:
         name = PurePosixPath(urllib.parse.urlparse(self.url).path).name
         return name or hashlib.sha256(self.url.encode()).hexdigest()[:16]
-
-
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 # -- download -------------------------------------------------------------------------------------

@@ -23,11 +23,13 @@ from pathlib import Path
 import numpy as np
 
 from ..core import quat as Q
+from ..core.constants import STANDARD_GRAVITY
 from ..core.trial import Trial
 from .align import consistency, estimate_body_alignment
-from .base import register_dataset
-from .common import (STANDARD_GRAVITY, CatalogAdapter, DatasetFormatError, check_finite, read_csv_numeric,
-                     reference_quaternions)
+from .base import DatasetFormatError, register_dataset
+from .catalog_adapter import CatalogAdapter
+from .cleanup import check_finite, reference_quaternions
+from .readers import read_csv_numeric
 
 IMU_COLUMNS = ("Time", "roll", "pitch", "yaw", "rotation_rate_x", "rotation_rate_y", "rotation_rate_z",
                "gravity_x", "gravity_y", "gravity_z", "user_acc_x", "user_acc_y", "user_acc_z",
@@ -71,11 +73,9 @@ class OxIODDataset(CatalogAdapter):
         e = self._lookup(name)
         return [e["imu"], e["vi"]]
 
-    def trial_number(self, name: str) -> int | None:
-        """Position in the sorted relative paths ``category/folder/syn/imuK`` (the paper's loader order)."""
-        rels = sorted(e["rel"] for e in self.index.values())
-        e = self.index.get(name)
-        return rels.index(e["rel"]) + 1 if e else None
+    def loader_key(self, name: str) -> str:
+        """The relative path ``category/folder/syn/imuK`` (the paper's loader sorts by it)."""
+        return self.index[name]["rel"]
 
     def load_trial(self, name: str) -> Trial:
         e = self._lookup(name)

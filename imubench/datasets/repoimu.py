@@ -40,9 +40,10 @@ import numpy as np
 from ..core import quat as Q
 from ..core.trial import Trial
 from .align import consistency, estimate_body_alignment, estimate_level
-from .base import register_dataset
-from .common import (CatalogAdapter, DatasetFormatError, check_finite, check_time, drop_duplicate_rows,
-                     read_csv_numeric, reference_quaternions)
+from .base import DatasetFormatError, register_dataset
+from .catalog_adapter import CatalogAdapter
+from .cleanup import check_finite, check_time, drop_duplicate_rows, reference_quaternions
+from .readers import read_csv_numeric
 
 COLUMNS = ("t", "qw", "qx", "qy", "qz", "ax", "ay", "az", "gx", "gy", "gz", "mx", "my", "mz")
 HEADER_GROUPS = ("Time", "Vicon Orientation", "IMU Acceleration", "IMU Gyroscope", "IMU Magnetometer")

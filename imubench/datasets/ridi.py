@@ -25,7 +25,9 @@ import numpy as np
 from ..core.trial import Trial
 from .align import consistency
 from .base import register_dataset
-from .common import CatalogAdapter, check_finite, check_time, drop_duplicate_rows, read_csv_numeric, reference_quaternions
+from .catalog_adapter import CatalogAdapter
+from .cleanup import check_finite, check_time, drop_duplicate_rows, reference_quaternions
+from .readers import read_csv_numeric
 
 COLUMNS = ("time", "gyro_x", "gyro_y", "gyro_z", "acce_x", "acce_y", "acce_z", "ori_w", "ori_x", "ori_y", "ori_z")
 MAG = ("magnet_x", "magnet_y", "magnet_z")
@@ -54,10 +56,9 @@ class RIDIDataset(CatalogAdapter):
     def _index(self) -> dict[str, Path]:
         return {p.parts[-3]: p for p in sorted(self._base().glob("*/processed/data.csv"))}
 
-    def trial_number(self, name: str) -> int | None:
-        """Position in the sorted folder names (the paper's loader order)."""
-        names = sorted(self.index)
-        return names.index(name) + 1 if name in names else None
+    def loader_key(self, name: str) -> str:
+        """The folder name (the paper's loader sorts by it)."""
+        return name
 
     def load_trial(self, name: str) -> Trial:
         path = self._lookup(name)

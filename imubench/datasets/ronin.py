@@ -25,9 +25,10 @@ import numpy as np
 
 from ..core.trial import Trial
 from .align import consistency
-from .base import register_dataset
-from .common import (CatalogAdapter, DatasetFormatError, as_matrix, check_finite, check_time, read_hdf5_arrays,
-                     reference_quaternions)
+from .base import DatasetFormatError, register_dataset
+from .catalog_adapter import CatalogAdapter
+from .cleanup import check_finite, check_time, reference_quaternions
+from .readers import as_matrix, read_hdf5_arrays
 
 SETS = ("seen_subjects_test_set", "train_dataset_1", "train_dataset_2", "unseen_subjects_test_set")
 NOMINAL_FS = 200.0
@@ -52,11 +53,9 @@ class RoNINDataset(CatalogAdapter):
         e = self._lookup(name)
         return [p for p in (e["hdf5"], e["info"]) if p.is_file()]
 
-    def trial_number(self, name: str) -> int | None:
-        """Position in the sorted ``set/sequence`` paths (the paper's loader order)."""
-        rels = sorted(e["rel"] for e in self.index.values())
-        e = self.index.get(name)
-        return rels.index(e["rel"]) + 1 if e else None
+    def loader_key(self, name: str) -> str:
+        """The ``set/sequence`` path (the paper's loader sorts by it)."""
+        return self.index[name]["rel"]
 
     def load_trial(self, name: str) -> Trial:
         e = self._lookup(name)

@@ -24,9 +24,10 @@ import numpy as np
 from ..core import quat as Q
 from ..core.trial import Trial
 from .align import consistency, estimate_body_alignment
-from .base import register_dataset
-from .common import (CatalogAdapter, DatasetFormatError, as_matrix, check_finite, magnetometer_ut, read_mat,
-                     reference_quaternions)
+from .base import DatasetFormatError, register_dataset
+from .catalog_adapter import CatalogAdapter
+from .cleanup import check_finite, magnetometer_ut, reference_quaternions
+from .readers import as_matrix, read_mat
 
 UNITS = ("AP1", "AP2", "SH1", "SH2", "XS1", "XS2")  # the order of the authors' loader
 VENDORS = {"AP": "APDM Opal", "SH": "Shimmer3", "XS": "Xsens MTx"}

@@ -14,7 +14,6 @@ Checks per trial (each a :class:`Problem` with a severity):
 """
 from __future__ import annotations
 
-import hashlib
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,6 +24,7 @@ import numpy as np
 from ..core.trial import Trial
 from .base import DatasetAdapter, get_dataset
 from .config import dataset_entry
+from .readers import sha256_file
 
 __all__ = ["Problem", "TrialReport", "verify_dataset", "verify_trial", "gyro_clipping", "nan_spans"]
 
@@ -98,14 +98,6 @@ def gyro_clipping(gyr: np.ndarray, *, min_level: float = 1.0, tol: float = 0.005
     return out
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def check_checksums(adapter: DatasetAdapter, files: list[Path]) -> list[Problem]:
     """Compare ``files`` with ``[datasets.NAME.checksums]`` (paths relative to the dataset folder)."""
     sums = dataset_entry(adapter.name).get("checksums", {})
@@ -117,7 +109,7 @@ def check_checksums(adapter: DatasetAdapter, files: list[Path]) -> list[Problem]
             continue
         want = sums.get(rel)
         if want and Path(p).is_file():
-            got = _sha256(Path(p))
+            got = sha256_file(p)
             if got != want:
                 out.append(Problem("checksum", "error", f"{rel}: sha256 {got[:12]}… differs from the published "
                                                         f"file's {want[:12]}… (modified or corrupted copy)"))

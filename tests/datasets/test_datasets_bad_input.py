@@ -11,7 +11,7 @@ from imubench.cli import main
 from imubench.core.names import UnknownNameError
 from imubench.core.trial import TrialValidationError
 from imubench.datasets import DataNotFoundError, get_dataset, load_dataset
-from imubench.datasets.common import DatasetFormatError
+from imubench.datasets import DatasetFormatError
 
 import published_layouts as L
 

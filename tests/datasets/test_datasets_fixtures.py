@@ -207,3 +207,42 @@ def test_every_catalogued_dataset_has_train_and_test_splits():
         for key in ("citation", "licence", "homepage", "layout", "adapter"):
             assert e.get(key), (name, key)
         assert e.get("downloads") or e.get("manual"), name
+
+
+# -- the catalogue adapter: numbering and fingerprint ---------------------------------------------------------------
+def test_trial_numbers_follow_the_papers_loader_order_not_the_names(tmp_path):
+    """RoNIN numbers by ``set/sequence`` path, RIDI by folder name, OxIOD by relative path;
+    unknown trials and datasets without a loader order (EuRoC) get None."""
+    m = L.motion(200.0, 3.0, seed=7)
+    L.write_ronin(tmp_path / "ronin", "unseen_subjects_test_set", "a000_1", m)
+    L.write_ronin(tmp_path / "ronin", "train_dataset_1", "a043_2", m)
+    ronin = get_dataset("ronin", tmp_path)
+    assert [ronin.trial_number(n) for n in ("a043_2", "a000_1", "a999_9")] == [1, 2, None]
+    assert ronin.trial_names() == ["a043_2", "a000_1"]
+    L.write_ridi(tmp_path / "ridi", "hang_leg2", m)
+    L.write_ridi(tmp_path / "ridi", "dan_body1", m)
+    ridi = get_dataset("ridi", tmp_path)
+    assert [ridi.trial_number(n) for n in ("dan_body1", "hang_leg2", "x")] == [1, 2, None]
+    b = L.rotation((0, 0, 1), 0.0)
+    L.write_oxiod(tmp_path / "oxiod", "slow walking", "data2", 3, m, b)
+    L.write_oxiod(tmp_path / "oxiod", "handheld", "data1", 1, m, b)
+    oxiod = get_dataset("oxiod", tmp_path)
+    assert [oxiod.trial_number(n) for n in ("handheld_data1_imu1", "slow_walking_data2_imu3")] == [1, 2]
+    L.write_imu0(tmp_path / "euroc" / "V1_02_medium", m)
+    assert get_dataset("euroc", tmp_path).trial_number("V1_02_medium") is None
+
+
+def test_catalog_fingerprint_covers_the_shared_readers_and_cleanups(tmp_path, monkeypatch):
+    """Editing the readers, clean-ups or alignment changes every catalogue trial's fingerprint."""
+    import inspect
+
+    from imubench.datasets import align, cleanup, readers
+    L.write_ridi(tmp_path / "ridi", "hang_leg2", L.motion(200.0, 3.0, seed=6))
+    ds = get_dataset("ridi", tmp_path)
+    before = ds.fingerprint("hang_leg2")
+    assert ds.fingerprint("hang_leg2") == before
+    getsource = inspect.getsource
+    for module in (readers, cleanup, align):
+        monkeypatch.setattr(inspect, "getsource", lambda obj, m=module: getsource(obj) + ("#" if obj is m else ""))
+        assert ds.fingerprint("hang_leg2") != before, module.__name__
+        monkeypatch.setattr(inspect, "getsource", getsource)

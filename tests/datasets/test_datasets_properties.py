@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from imubench.core import quat as Q
 from imubench.core.trial import TrialValidationError
 from imubench.datasets import get_dataset
-from imubench.datasets.common import DatasetFormatError
+from imubench.datasets import DatasetFormatError
 
 import published_layouts as L
 
@@ -149,6 +149,7 @@ def test_corrupted_csv_fails_clearly_or_loads_exactly_the_intact_rows(seed, n, a
         expect = corrupt(path, kind, header_lines, sep, rng)
         if expect.get("skip"):
             return
+        text = path.read_bytes() if path.exists() else b""   # the corrupted file, before the folder goes
         try:
             tr = load(root)
         except (DatasetFormatError, TrialValidationError) as exc:
@@ -176,7 +177,6 @@ def test_corrupted_csv_fails_clearly_or_loads_exactly_the_intact_rows(seed, n, a
     if kind == "dup_row":
         assert 1 in (cleanup.get("exact_duplicate_rows_dropped"), cleanup.get("imu_exact_duplicate_rows_dropped"))
     if kind == "truncate" and len(rows) < original.n:
-        text = path.read_bytes() if path.exists() else b""
         assert text.endswith(b"\n") or cleanup.get("unterminated_last_line_dropped") == 1
 
 
