@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core import quat as Q
+from ..core.constants import NOMINAL_GRAVITY
 from ..core.trial import Trial
 from .base import DatasetAdapter, register_dataset
 
-GRAVITY = 9.81
 #: Earth's magnetic field in ENU (µT): north component and a downward dip (mid-latitudes).
 EARTH_FIELD_ENU = np.array([0.0, 20.0, -44.0])
 INITIAL_REST_S = 5.0
@@ -124,7 +124,7 @@ def generate_trial(spec: TrialSpec, seed: int, noise_free: bool = False) -> Tria
         axis, ang = Q.to_axis_angle(Q.remove_heading(q0))
         q0 = Q.mul(Q.from_heading(Q.heading(q0)), Q.from_axis_angle(axis, min(ang, np.radians(45))))
     q = Q.integrate_gyro(q0, omega, dt)
-    up = np.array([0.0, 0.0, GRAVITY])
+    up = np.array([0.0, 0.0, NOMINAL_GRAVITY])
     conj = Q.conj(q)
     acc_true = Q.rotate(conj, lin_acc + up)
     field_enu = np.broadcast_to(EARTH_FIELD_ENU, (n, 3)).copy()

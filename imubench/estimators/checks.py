@@ -30,6 +30,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from ..core import quat as Q
+from ..core.constants import NOMINAL_GRAVITY as GRAVITY  # the check trials' gravity, m/s²
 from ..core.metrics import evaluate
 from ..core.trial import Trial
 from .base import Estimator, EstimatorInputError, EstimatorTags, estimator_class, list_estimators
@@ -39,7 +40,6 @@ __all__ = ["Check", "CHECKS", "CheckResult", "KNOWN_FAILURES", "check_estimator"
 
 #: Earth's field in the check trials, ENU µT: north along +y, dipping down.
 FIELD_ENU = np.array([0.0, 20.0, -44.0])
-GRAVITY = 9.81
 
 #: largest change of a quaternion component allowed in ``check_causal`` (float32 rounding)
 CAUSAL_TOL = 1e-4

@@ -29,11 +29,12 @@ import numpy as np
 from scipy.signal import resample_poly
 
 from ..core import quat as Q
+from ..core.constants import STANDARD_GRAVITY
 from ..core.trial import Trial
 
 __all__ = ["parse_transform", "apply_transforms", "TRANSFORMS", "TransformError", "resample"]
 
-GRAVITY = 9.81
+GRAVITY = STANDARD_GRAVITY  # the unit 'g', m/s²
 
 
 class TransformError(ValueError):

@@ -84,3 +84,9 @@ def test_copy_is_a_no_op():
     base = clean()
     tr = apply_transforms(base, ["copy=3"])
     assert tr.fingerprint() == base.fingerprint() and tr.meta["transforms"] == ["copy=3"]
+
+
+def test_acc_in_g_is_the_unit_g_not_the_local_gravity():
+    """``g`` converts by standard gravity (9.80665 m/s², exact), like a data sheet."""
+    assert parse_transform("acc_bias=1g") == ("acc_bias", 9.80665)
+    assert parse_transform("acc_noise=0.01g") == ("acc_noise", pytest.approx(0.0980665, rel=1e-15))

@@ -8,7 +8,8 @@ window's target sample). The GRU takes a whole sequence (B, T, ...) plus its hid
 returns one quaternion per sample (causal, stateful).
 
 Inputs are scaled inside the network (recorded in every checkpoint as ``normalisation``):
-``acc / 9.81`` (g), ``gyr`` in rad/s unchanged, ``fs / 100`` (Hz/100), ``dt · 100`` (s·100).
+``acc / 9.81`` (:data:`~imubench.core.constants.NOMINAL_GRAVITY`), ``gyr`` in rad/s unchanged,
+``fs / 100`` (Hz/100), ``dt · 100`` (s·100).
 Gaussian-noise layers add noise in the raw input units (m/s², rad/s) during training only.
 Widths are constructor arguments, so tests and CPU budgets can shrink them without changing the
 architecture; the defaults are the authors' code values.
@@ -20,13 +21,14 @@ from typing import Any, ClassVar
 import torch
 from torch import nn
 
+from ...core.constants import NOMINAL_GRAVITY
 from . import tquat as TQ
 
 __all__ = ["ModelA", "ModelB", "ModelC", "RiannGRU", "GatedCF", "NETWORKS", "build_network", "GaussianNoise",
            "NORMALISATION"]
 
 #: Input scaling applied inside every network (part of each checkpoint's metadata).
-NORMALISATION: dict[str, float] = {"acc_scale": 1.0 / 9.81, "gyr_scale": 1.0, "fs_scale": 1.0 / 100.0,
+NORMALISATION: dict[str, float] = {"acc_scale": 1.0 / NOMINAL_GRAVITY, "gyr_scale": 1.0, "fs_scale": 1.0 / 100.0,
                                    "dt_scale": 100.0}
 
 
@@ -338,7 +340,7 @@ class GatedCF(nn.Module):
             a_lp = up * n0
         else:
             q = TQ.normalize(q0)
-            a_lp = up * 9.81
+            a_lp = up * NOMINAL_GRAVITY
         zeros = acc0.new_zeros(acc0.shape[0], 3)
         return (q, a_lp, acc0.new_zeros(acc0.shape[0], self.hidden), zeros, zeros.clone(), acc0.clone(),
                 acc0.new_zeros(acc0.shape[0], 1), acc0.new_zeros(acc0.shape[0], 1))
