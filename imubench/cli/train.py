@@ -82,7 +82,8 @@ def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, los
     Check a shipped checkpoint: imubench train --reproduce modela --out results/reproduce/modela
     """
     from ..estimators.learned.checkpoint import CheckpointError
-    from ..training.trainer import TrainConfig, export, train
+    from ..training.outputs import export
+    from ..training.trainer import TrainConfig, train
 
     if reproduce_from:
         _reproduce(reproduce_from, out, data_root, device if device != "cpu" else None, tolerance)

@@ -5,8 +5,6 @@ or a Dask worker); trials are loaded by the worker from their :class:`TrialRef`,
 """
 from __future__ import annotations
 
-import hashlib
-import inspect
 import json
 import math
 import os
@@ -21,17 +19,16 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
-from ..core import metrics as metrics_mod
 from ..core.fastmetrics import evaluate_fast
 from ..core.metrics import METRICS
 from ..core.trial import Trial
 from ..datasets.base import get_dataset
 from ..estimators.base import Estimator, get_estimator
 from .plan import Job, TrialRef
+from .provenance import code_version
 from .store import ResultCache
 
-__all__ = ["run_jobs", "load_trial", "code_version", "JobTimeout", "failed_row", "cached_row"]
+__all__ = ["run_jobs", "load_trial", "JobTimeout", "failed_row", "cached_row"]
 
 UNIT_TOL = 1e-6
 _TRIALS: OrderedDict[tuple, Trial] = OrderedDict()
@@ -57,23 +54,6 @@ def load_trial(ref: TrialRef) -> Trial:
     while len(_TRIALS) > _MAX_TRIALS:
         _TRIALS.popitem(last=False)
     return trial
-
-
-_CODE_VERSIONS: dict[type, str] = {}
-
-
-def code_version(est: Estimator) -> str:
-    """Hash of the imubench version and the source of the estimator's module and the metrics."""
-    cls = type(est)
-    if cls not in _CODE_VERSIONS:
-        h = hashlib.sha256(__version__.encode())
-        for obj in (cls, metrics_mod):
-            try:
-                h.update(inspect.getsource(inspect.getmodule(obj)).encode())
-            except (OSError, TypeError):
-                h.update(repr(obj).encode())
-        _CODE_VERSIONS[cls] = h.hexdigest()[:16]
-    return _CODE_VERSIONS[cls]
 
 
 @contextmanager

@@ -2,8 +2,10 @@
 
 - :mod:`.data`: trials -> training tensors (windows for Models A/B/C, sequences for the GRU),
   the validation split by trial, randomised synthetic training trials.
-- :mod:`.trainer`: :class:`TrainConfig` and :func:`train` (seeded, resumable, best checkpoint,
-  CSV log and PNG curve).
+- :mod:`.config`: :class:`TrainConfig`, the settings of a run (and which may change on resume).
+- :mod:`.tasks`: how each network family's batches are drawn and its loss computed.
+- :mod:`.trainer`: :func:`train`, the seeded, resumable loop.
+- :mod:`.outputs`: what a run writes (best/last checkpoints, CSV log, PNG curve) and shows.
 - :mod:`.lr_finder`: the learning-rate range test (Smith's cyclical-LR finder) with its plot.
 """
 from __future__ import annotations

@@ -127,14 +127,14 @@ def test_cli_train_and_errors(tmp_path):
 def test_burn_in_states_equal_running_the_prefix(tmp_path):
     """--burn-in: a sequence's start state is the state the network reaches over its trial before it."""
     from imubench.datasets.base import load_dataset
-    from imubench.training.trainer import _SequenceTask
+    from imubench.training.tasks import SequenceTask
     trials = load_dataset("synthetic", trials="slow_rotation_50hz,rotation_with_breaks_100hz")
     data = TrainingSet(trials)
     torch.manual_seed(1)
     net = build_network("grucf", hidden=5)
     with torch.no_grad():
         net.head.weight.normal_(0, 0.5)
-    task = _SequenceTask(_cfg(tmp_path, "b", model="grucf", seq_len=30, burn_in=True), data)
+    task = SequenceTask(_cfg(tmp_path, "b", model="grucf", seq_len=30, burn_in=True), data)
     starts = np.array([data.p.offsets[1] + 700, 0, 250, data.p.offsets[1], 251])
     states = task.prefix_states(net, starts)
     for j, s in enumerate(starts):

@@ -1,0 +1,87 @@
+"""The settings of a training run: :class:`TrainConfig` (stored in every checkpoint's metadata)."""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from ..estimators.learned.losses import get_loss
+from ..estimators.learned.networks import NETWORKS
+
+__all__ = ["TrainConfig", "RESUMABLE_CHANGES"]
+
+#: config fields that may change between a run and its resumption
+RESUMABLE_CHANGES = {"epochs", "resume", "threads", "progress", "out", "lr_find", "command"}
+
+
+@dataclass
+class TrainConfig:
+    """Everything that defines a training run (stored in the checkpoint's metadata)."""
+
+    model: str
+    datasets: list[str]
+    out: str
+    data_root: str | None = None
+    trials: str | None = None            # glob on trial names (comma-separated alternatives)
+    exclude: list[str] | None = None     # globs on trial keys "dataset/name" to leave out entirely
+    epochs: int = 50
+    loss: str = "qme"
+    batch_size: int | None = None        # windows (A/B/C) or sequences (GRU); None: 500 / 32
+    lr: float = 0.00156
+    lr_schedule: str = "constant"        # "constant" (paper) or "cosine" (per epoch, to lr/100)
+    weight_decay: float = 0.0
+    grad_clip: float | None = None       # max gradient norm; None: off for A/B/C, 1.0 for the GRU
+    device: str = "cpu"
+    seed: int = 0
+    threads: int = 1
+    val_fraction: float = 0.2
+    val_trials: list[str] | None = None  # explicit validation keys "dataset/name"
+    stride: int = 2                      # samples between training-window targets
+    windows_per_epoch: int = 0           # 0: every window at `stride`; else a fresh random subset per epoch
+    val_stride: int = 10                 # inference stride for validation (slerp in between)
+    seq_len: int = 400                   # GRU: samples per training sequence
+    tbptt: int = 0                       # GRU: truncate backprop every this many samples (0: full sequence)
+    warmup: int = 0                      # GRU: samples at the start of each sequence left out of the loss
+    init_from_reference: bool = False    # grucf: start each training sequence at its reference attitude
+    burn_in: bool = False                # grucf: start each sequence from the state the current weights reach before it
+    sequences_per_epoch: int = 0         # GRU: 0 -> (training samples) // seq_len
+    synthetic: int = 0                   # extra randomised synthetic training trials
+    net: dict[str, Any] = field(default_factory=dict)   # network constructor overrides (widths)
+    resume: bool = False
+    progress: bool = True
+    lr_find: bool = False
+    command: str = ""                    # the command line that started the run (for the record)
+
+    def __post_init__(self) -> None:
+        self.model = self.model.strip().lower()
+        if self.model not in NETWORKS:
+            raise ValueError(f"unknown model '{self.model}'; models: {', '.join(NETWORKS)}")
+        get_loss(self.loss)
+        if self.lr_schedule not in ("constant", "cosine"):
+            raise ValueError(f"lr_schedule must be 'constant' or 'cosine', got {self.lr_schedule!r}")
+        if self.epochs < 1:
+            raise ValueError("epochs must be >= 1")
+        if self.burn_in and (self.model != "grucf" or self.init_from_reference):
+            raise ValueError("burn_in is for grucf, and excludes init_from_reference")
+
+    @property
+    def is_sequence(self) -> bool:
+        return self.model in ("gru", "grucf")
+
+    @property
+    def effective_batch_size(self) -> int:
+        return int(self.batch_size or (32 if self.is_sequence else 500))
+
+    @property
+    def effective_grad_clip(self) -> float:
+        if self.grad_clip is None:
+            return 1.0 if self.is_sequence else 0.0
+        return float(self.grad_clip)
+
+    def fingerprint(self) -> str:
+        """Hash of the settings a resumed run must share with the original."""
+        d = {k: v for k, v in asdict(self).items() if k not in RESUMABLE_CHANGES}
+        if self.lr_schedule == "cosine":
+            d["epochs"] = self.epochs
+        return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
