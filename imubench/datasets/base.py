@@ -1,4 +1,5 @@
-"""The dataset-adapter contract and the dataset registry.
+"""The dataset-adapter contract, its two errors (:class:`DataNotFoundError`: files absent;
+:class:`DatasetFormatError`: a file that cannot be turned into a trial) and the dataset registry.
 
 An adapter turns one dataset, as its authors publish it, into :class:`~imubench.core.trial.Trial`
 records. It lists trial names without loading them (``trial_names``) and loads one trial at a

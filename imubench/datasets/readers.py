@@ -9,11 +9,14 @@ import hashlib
 import os
 import re
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
 import numpy as np
 
 from .base import DataNotFoundError, DatasetFormatError
+
+if TYPE_CHECKING:  # pandas is imported where a table is read
+    import pandas as pd
 
 __all__ = ["read_csv_numeric", "read_hdf5_arrays", "read_mat", "as_matrix", "header_key", "CsvColumns",
            "require_file", "sha256_file"]
