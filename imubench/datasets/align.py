@@ -25,7 +25,8 @@ from ..core import quat as Q
 
 GRAVITY = 9.81
 
-__all__ = ["reference_rate", "kabsch", "estimate_body_alignment", "estimate_level", "consistency"]
+__all__ = ["reference_rate", "kabsch", "gyro_attitude", "reference_outliers", "estimate_body_alignment",
+           "estimate_level", "consistency"]
 
 
 def reference_rate(t: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -48,21 +49,117 @@ def kabsch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return vt.T @ np.diag([1.0, 1.0, d]) @ u.T
 
 
-def _rate_pairs(t, gyr, q, max_rate, clip_level):
-    w_ref = reference_rate(t, q)
-    g_mid = 0.5 * (gyr[1:] + gyr[:-1])
+def _rate_pairs(t, gyr, q, max_rate, clip_level, span=1):
+    """Reference and gyroscope rates over ``span`` sample intervals (rad/s, each in its own frame).
+
+    ``span`` = 1: the reference rate between neighbours and the mean of the two gyro samples;
+    ``span`` > 1: both as rotation vectors over the span divided by its duration (the gyroscope
+    integrated with midpoint rates), which averages the reference's sample-to-sample noise.
+    """
+    if span == 1:
+        w_ref = reference_rate(t, q)
+        g_mid = 0.5 * (gyr[1:] + gyr[:-1])
+        dt = np.diff(t)
+    else:
+        dt = t[span:] - t[:-span]
+        w_ref = _log_rate(Q.mul(Q.conj(q[:-span]), q[span:]), dt)
+        g = gyro_attitude(t, gyr)
+        g_mid = _log_rate(Q.mul(Q.conj(g[:-span]), g[span:]), dt)
     ok = np.all(np.isfinite(w_ref), axis=1)
     # |ω|·Δt near π aliases (the sampled rotation wraps); saturated gyro samples lie
-    ok &= np.linalg.norm(w_ref, axis=1) * np.diff(t) < 0.5
+    ok &= np.linalg.norm(w_ref, axis=1) * dt < 0.5
     ok &= np.linalg.norm(w_ref, axis=1) < max_rate
     if clip_level is not None:
-        ok &= np.all(np.abs(gyr[1:]) < clip_level, axis=1) & np.all(np.abs(gyr[:-1]) < clip_level, axis=1)
+        sat = np.any(np.abs(gyr) >= clip_level, axis=1)
+        hit = np.convolve(sat.astype(float), np.ones(span + 1), mode="valid") > 0
+        ok &= ~hit
     return w_ref, g_mid, ok
+
+
+def _log_rate(d: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    d = d * np.where(d[:, :1] < 0, -1.0, 1.0)
+    axis, angle = Q.to_axis_angle(d)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return axis * (angle / dt)[:, None]
+
+
+def gyro_attitude(t: np.ndarray, gyr: np.ndarray) -> np.ndarray:
+    """Strapdown attitude (N, 4) from midpoint rates: sensor at sample k -> sensor at sample 0.
+
+    ``G[i]* ⊗ G[j]`` is the rotation the gyroscope (rad/s, N×3) measured from sample i to j.
+    """
+    steps = np.empty((len(t), 4))
+    steps[0] = Q.identity()
+    steps[1:] = Q.exp_rotvec(0.5 * (gyr[1:] + gyr[:-1]) * np.diff(t)[:, None])
+    return Q.scan_mul(steps)
+
+
+def _angle(d: np.ndarray) -> np.ndarray:
+    return 2.0 * np.arccos(np.clip(np.abs(d[..., 0]), 0.0, 1.0))
+
+
+def reference_outliers(t: np.ndarray, gyr: np.ndarray, q: np.ndarray, *, jump_deg: float = 5.0,
+                       max_run: int = 50) -> tuple[np.ndarray, dict[str, Any]]:
+    """Reference samples that jump away from the motion the gyroscope shows, and a record.
+
+    ``t`` s, ``gyr`` rad/s (N, 3) IMU frame, ``q`` (N, 4) reference body -> reference (NaN rows
+    missing). The comparison uses rotation *angles* only, so it needs no IMU-to-reference
+    alignment: between reference samples i and j the reference turns by ``angle(q_i* ⊗ q_j)``,
+    the gyroscope by ``angle(G_i* ⊗ G_j)`` (:func:`gyro_attitude`). Walking along the valid
+    samples from an anchor, a step whose two angles differ by more than ``jump_deg`` starts a
+    jump; the first later sample within ``max_run`` samples that agrees with the anchor again
+    ends it, and the samples in between are outliers. A jump that never returns (a persistent
+    change of the reference, e.g. a redefined marker body) is counted as unresolved and accepted.
+    Returns ``(mask, record)``: mask True at outliers; record ``{"jump_deg", "outlier_samples",
+    "jumps", "unresolved_jumps", "largest_jump_deg"}``.
+    """
+    n = len(t)
+    out = np.zeros(n, bool)
+    rec: dict[str, Any] = {"jump_deg": jump_deg, "outlier_samples": 0, "jumps": 0, "unresolved_jumps": 0,
+                           "largest_jump_deg": 0.0}
+    idx = np.flatnonzero(np.all(np.isfinite(q), axis=1))
+    if len(idx) < 3:
+        return out, rec
+    g = gyro_attitude(t, gyr)
+    tol = np.radians(jump_deg)
+
+    def mismatch(i: int, js: np.ndarray) -> np.ndarray:
+        ref = _angle(Q.mul(Q.conj(q[i])[None], q[js]))
+        imu = _angle(Q.mul(Q.conj(g[i])[None], g[js]))
+        return np.abs(ref - imu)
+
+    step_bad = np.abs(_angle(Q.mul(Q.conj(q[idx[:-1]]), q[idx[1:]]))
+                      - _angle(Q.mul(Q.conj(g[idx[:-1]]), g[idx[1:]]))) > tol
+    bad_pos = np.flatnonzero(step_bad)          # position p: the step idx[p] -> idx[p + 1] jumps
+    a = 0                                       # anchor position in idx
+    while True:
+        nxt = bad_pos[np.searchsorted(bad_pos, a):]
+        if not len(nxt):
+            break
+        a = int(nxt[0])                         # steps before it agree: the anchor moves up to here
+        ahead = np.flatnonzero((idx > idx[a]) & (idx <= idx[a] + max_run))
+        if len(ahead) < 2:
+            break
+        m = mismatch(int(idx[a]), idx[ahead])
+        rec["largest_jump_deg"] = max(rec["largest_jump_deg"], float(np.degrees(m[0])))
+        back = np.flatnonzero(m[1:] <= tol)
+        if len(back):
+            end = int(ahead[back[0] + 1])
+            out[idx[a + 1:end]] = True
+            rec["jumps"] += 1
+            a = end
+        else:
+            rec["unresolved_jumps"] += 1
+            a += 1
+    rec["outlier_samples"] = int(out.sum())
+    rec["largest_jump_deg"] = round(rec["largest_jump_deg"], 2)
+    return out, rec
 
 
 def estimate_body_alignment(t: np.ndarray, gyr: np.ndarray, q: np.ndarray, *, max_rate: float = 20.0,
                             clip_level: float | None = None, min_pairs: int = 200,
-                            min_excitation: float = 0.05) -> tuple[np.ndarray | None, dict[str, Any]]:
+                            min_excitation: float = 0.05, span: int = 1, robust: bool = False,
+                            max_lag: int = 0) -> tuple[np.ndarray | None, dict[str, Any]]:
     """Constant rotation ``b`` (unit quaternion, IMU -> reference body) from rates, and a record.
 
     ``t`` s (N,), ``gyr`` rad/s (N, 3) IMU frame, ``q`` (N, 4) reference body -> reference.
@@ -71,10 +168,24 @@ def estimate_body_alignment(t: np.ndarray, gyr: np.ndarray, q: np.ndarray, *, ma
     singular value of the rate matrix below ``min_excitation`` times the first). A sub-sample
     time offset between gyroscope and reference (``time_offset_s``, within ±1 period) is fitted
     jointly and recorded, not applied. The record holds the rotation angle and rotation vector
-    (deg) and the RMS rate residual before/after (rad/s).
+    (deg), the tilt of the IMU's z axis in the reference body (deg) and the RMS rate residual
+    before/after (rad/s).
+
+    ``span``: rates over this many sample intervals (1: neighbouring samples); ``robust``:
+    Huber-weighted least squares (iteratively reweighted, threshold 1.345 × the residuals'
+    robust scale), so that the few pairs a reference glitch spoils do not pull the estimate;
+    ``max_lag``: first search whole-sample lags of the gyroscope against the reference within
+    ±``max_lag`` samples (least RMS residual). ``time_offset_s`` = δ with
+    ``ω_ref(t) ≈ R·ω_gyr(t + δ)``, whole lag and sub-sample part together.
     """
-    w_ref, g_mid, ok = _rate_pairs(t, gyr, q, max_rate, clip_level)
-    rec: dict[str, Any] = {"pairs": int(ok.sum())}
+    w_ref, g_mid, ok = _rate_pairs(t, gyr, q, max_rate, clip_level, span)
+    lag = _best_lag(w_ref, g_mid, ok, max_lag) if max_lag else 0
+    if lag:                                     # pair k: reference at k, gyroscope at k − lag
+        g_mid = np.roll(g_mid, lag, axis=0)
+        ok = ok & np.roll(ok, lag)
+        ok[:max(lag, 0)] = False
+        ok[len(ok) + min(lag, 0):] = False
+    rec: dict[str, Any] = {"pairs": int(ok.sum()), "span": span, "loss": "huber" if robust else "l2"}
     if ok.sum() < min_pairs:
         rec["skipped"] = f"only {int(ok.sum())} usable rate pairs (need {min_pairs})"
         return None, rec
@@ -89,28 +200,61 @@ def estimate_body_alignment(t: np.ndarray, gyr: np.ndarray, q: np.ndarray, *, ma
     # Fit a sub-sample time offset with the rotation: whether a gyro sample is the rate at its
     # timestamp or the mean over the preceding interval shifts it by half a sample, which at
     # 100 Hz would tilt the estimate by tenths of a degree. g(τ) ≈ g_mid + τ·ġ, |τ| ≤ one period.
-    t_mid = 0.5 * (t[1:] + t[:-1])
-    gdot = np.gradient(g_mid, t_mid, axis=0)[ok]
+    t_pair = 0.5 * (t[span:] + t[:-span])
+    gdot = np.gradient(g_mid, t_pair, axis=0)[ok]
+    gdot[~np.isfinite(gdot)] = 0.0
     period = float(np.median(np.diff(t)))
+    w = np.ones(len(a))
     tau = 0.0
-    for _ in range(8):
-        R = kabsch(a + tau * gdot, b)
-        rg = gdot @ R.T
-        den = float(np.sum(rg * rg))
-        tau_new = float(np.clip(np.sum((b - a @ R.T) * rg) / den, -period, period)) if den > 0 else 0.0
-        if abs(tau_new - tau) < 1e-4 * period:
+    for _ in range(30 if robust else 1):
+        for _ in range(8):
+            R = kabsch((a + tau * gdot) * w[:, None], b)
+            rg = gdot @ R.T
+            den = float(np.sum(w * np.sum(rg * rg, axis=1)))
+            res = b - a @ R.T
+            tau_new = float(np.clip(np.sum(w * np.sum(res * rg, axis=1)) / den, -period, period)) if den > 0 else 0.0
+            done = abs(tau_new - tau) < 1e-4 * period
             tau = tau_new
+            if done:
+                break
+        R = kabsch((a + tau * gdot) * w[:, None], b)
+        r = np.linalg.norm(b - (a + tau * gdot) @ R.T, axis=1)
+        if not robust:
             break
-        tau = tau_new
-    R = kabsch(a + tau * gdot, b)
+        scale = 1.4826 * float(np.median(r))
+        w_new = np.minimum(1.0, 1.345 * scale / np.maximum(r, 1e-12))
+        if np.max(np.abs(w_new - w)) < 1e-3:
+            break
+        w = w_new
     qb = Q.from_matrix(R)
     axis, angle = Q.to_axis_angle(qb)
-    rec["time_offset_s"] = tau
-    rec["rms_after_rad_s"] = float(np.sqrt(np.mean(np.sum((b - (a + tau * gdot) @ R.T) ** 2, axis=1))))
+    rec["time_offset_s"] = tau - lag * period
+    if max_lag:
+        rec["lag_samples"] = lag
+    rec["rms_after_rad_s"] = float(np.sqrt(np.mean(r ** 2)))
+    rec["median_residual_rad_s"] = float(np.median(r))
     rec["angle_deg"] = float(np.degrees(angle))
     rec["rotvec_deg"] = [float(v) for v in np.degrees(axis * angle)]
+    rec["about_z_deg"] = float(np.degrees(np.arctan2(R[1, 0] - R[0, 1], R[0, 0] + R[1, 1])))
+    rec["tilt_deg"] = float(np.degrees(np.arccos(np.clip(R[2, 2], -1.0, 1.0))))
     rec["quat_wxyz"] = [float(v) for v in qb]
     return qb, rec
+
+
+def _best_lag(w_ref: np.ndarray, g_mid: np.ndarray, ok: np.ndarray, max_lag: int) -> int:
+    """Whole-sample lag L (|L| ≤ max_lag) for which reference rate k best matches gyro rate k − L."""
+    best, best_rms = 0, np.inf
+    n = len(ok)
+    for lag in range(-max_lag, max_lag + 1):
+        k = np.arange(max(lag, 0), n + min(lag, 0))
+        use = k[ok[k] & ok[k - lag]]
+        if len(use) < 10:
+            continue
+        a, b = g_mid[use - lag], w_ref[use]
+        rms = float(np.sqrt(np.mean(np.sum((b - a @ kabsch(a, b).T) ** 2, axis=1))))
+        if rms < best_rms:
+            best, best_rms = lag, rms
+    return best
 
 
 def _static_mask(acc: np.ndarray, gyr: np.ndarray, acc_tol: float = 0.3, gyr_tol: float = 0.2) -> np.ndarray:

@@ -10,9 +10,16 @@ Conversions: Core Motion reports acceleration with gravity pointing down (a phon
 reads gravity_z = −1 G), so specific force = −(gravity + user_acc) · 9.80665 m/s². The Time column
 of ``syn/`` files keeps about three significant digits (e.g. ``1.50E+11``), so time is rebuilt as
 ``k / 100 s``. The Vicon object frame is not the phone's IMU frame (the marker body is defined
-independently; on real files the two differ by ~180° about z), so the IMU -> object rotation is
-estimated per trial from angular rates (option ``align_body``). The Vicon world is z-up with
-arbitrary heading. ``large scale`` (no Vicon) and the Android ``nexus 5`` recordings (other sign
+independently; on real files the two differ by ~170–176° about z and ~2° of tilt), so the
+IMU -> object rotation is estimated per trial from angular rates (option ``align_body``): rates
+over 10 samples (0.1 s; one-sample reference rates are dominated by the Vicon's sample noise),
+a Huber loss, and a whole-sample lag search of ±25 samples (the ``syn`` pairs are offset by up to
+~50 ms). The Vicon world is z-up with arbitrary heading.
+
+Reference outliers (option ``mask_outliers``): the Vicon quaternions jump for one or a few
+samples (up to 180°) where the gyroscope shows nothing; :func:`~imubench.datasets.align.reference_outliers`
+finds them by comparing rotation angles between samples (no alignment needed) and they become
+reference gaps (NaN, not scored), counted in ``meta["reference"]["outliers"]``. ``large scale`` (no Vicon) and the Android ``nexus 5`` recordings (other sign
 conventions) are not indexed.
 """
 from __future__ import annotations
@@ -24,7 +31,7 @@ import numpy as np
 
 from ..core import quat as Q
 from ..core.trial import Trial
-from .align import consistency, estimate_body_alignment
+from .align import consistency, estimate_body_alignment, reference_outliers
 from .base import register_dataset
 from .common import (STANDARD_GRAVITY, CatalogAdapter, DatasetFormatError, check_finite, read_csv_numeric,
                      reference_quaternions)
@@ -36,6 +43,9 @@ VI_COLUMNS = ("Time", "Header", "translation.x", "translation.y", "translation.z
               "rotation.x", "rotation.y", "rotation.z", "rotation.w")
 FS = 100.0
 EXCLUDED = ("large scale", "nexus 5", "test")
+JUMP_DEG = 5.0        # a reference step this much larger than the gyroscope's starts a jump
+MAX_OUTLIER_RUN = 50  # samples (0.5 s) within which the reference must come back
+ALIGN = {"span": 10, "robust": True, "max_lag": 25, "min_excitation": 0.01}
 
 
 def _slug(s: str) -> str:
@@ -53,7 +63,7 @@ class OxIODDataset(CatalogAdapter):
     """OxIOD: iPhone 100 Hz IMU with Vicon; trials ``<category>_<folder>_imuK``."""
 
     description = "OxIOD (Chen et al. 2018): smartphone IMU, 100 Hz, Vicon reference"
-    default_options = {"align_body": True}
+    default_options = {"align_body": True, "mask_outliers": True}
 
     def _index(self) -> dict[str, dict]:
         idx = {}
@@ -106,8 +116,12 @@ class OxIODDataset(CatalogAdapter):
         t = np.arange(n) / FS
         ref = {"source": "Vicon object pose (viK.csv rotation x,y,z,w) -> Vicon world", **qrec,
                "header_steps_not_1": int(np.sum(np.diff(frames) != 1)), "consistency_raw": consistency(t, gyr, acc, q)}
+        if self.options["mask_outliers"]:
+            bad, ref["outliers"] = reference_outliers(t, gyr, q, jump_deg=JUMP_DEG, max_run=MAX_OUTLIER_RUN)
+            q[bad] = np.nan
         if self.options["align_body"]:
-            qb, rec = estimate_body_alignment(t, gyr, q)
+            # trolley sessions turn mostly about the vertical: excitation ~0.02 with 0.1 s rates
+            qb, rec = estimate_body_alignment(t, gyr, q, **ALIGN)
             if qb is None:
                 raise DatasetFormatError(vi_p, "rotation", f"cannot align the phone to the Vicon object: {rec['skipped']}")
             ref["body_alignment"] = rec

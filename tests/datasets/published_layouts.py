@@ -170,9 +170,14 @@ def write_sassari(root: Path, stem: str, board: Motion) -> tuple[Path, dict[str,
 
 
 # -- OxIOD -----------------------------------------------------------------------------------------------
-def write_oxiod(root: Path, category: str, folder: str, k: int, m: Motion, b_vicon: np.ndarray) -> tuple[Path, Path]:
+def write_oxiod(root: Path, category: str, folder: str, k: int, m: Motion, b_vicon: np.ndarray,
+                glitches: dict[int, tuple[int, np.ndarray]] | None = None, lag: int = 0) -> tuple[Path, Path]:
     """``root/<category>/<folder>/syn/imu<k>.csv`` and ``vi<k>.csv`` (headerless), Core Motion
-    conventions (G, gravity pointing down), Vicon object rotated by ``b_vicon`` (IMU -> object)."""
+    conventions (G, gravity pointing down), Vicon object rotated by ``b_vicon`` (IMU -> object).
+
+    ``glitches`` {first row: (rows, rotation)}: Vicon rows turned by ``rotation`` (world frame)
+    where the motion does not turn, as in the published files; ``lag``: the Vicon rows are the
+    pose ``lag`` samples later than the IMU row they share (a pairing offset)."""
     syn = root / category / folder / "syn"
     syn.mkdir(parents=True, exist_ok=True)
     down = Q.rotate(Q.conj(m.q), np.array([0.0, 0.0, -9.81])) / G0
@@ -184,7 +189,10 @@ def write_oxiod(root: Path, category: str, folder: str, k: int, m: Motion, b_vic
     for row in imu:
         lines.append("%.2E," % row[0] + ",".join("%.9g" % v for v in row[1:]))
     (syn / f"imu{k}.csv").write_text("\n".join(lines) + "\n")
-    q_obj = Q.mul(m.q, Q.conj(b_vicon))
+    q_true = np.concatenate([m.q[lag:], np.repeat(m.q[-1:], lag, axis=0)]) if lag else m.q
+    q_obj = Q.mul(q_true, Q.conj(b_vicon))
+    for start, (rows, rot) in (glitches or {}).items():
+        q_obj[start:start + rows] = Q.mul(rot, q_obj[start:start + rows])
     pos = np.column_stack([np.sin(m.t), np.cos(m.t), np.full(m.n, 1.2)])
     vi = np.column_stack([time, 12978 + np.arange(m.n), pos, q_obj[:, 1:], q_obj[:, :1]])
     lines = ["%.2E,%d," % (r[0], r[1]) + ",".join("%.9g" % v for v in r[2:]) for r in vi]

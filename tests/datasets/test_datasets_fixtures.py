@@ -130,6 +130,29 @@ def test_oxiod_fixture_units_quaternion_order_and_alignment(tmp_path, m100):
     assert "1 distinct values" in tr.meta["time"]
 
 
+def test_oxiod_fixture_vicon_jumps_are_masked_and_the_pairing_lag_is_found(tmp_path, m100):
+    b = L.rotation((0.02, 0.03, 1.0), -172.0)
+    glitches = {800: (1, L.rotation((1, 0, 0), 179.0)), 1200: (4, L.rotation((0, 1, 0), 40.0)),
+                1800: (1, L.rotation((0, 0, 1), 8.0))}
+    L.write_oxiod(tmp_path / "oxiod", "handheld", "data1", 2, m100, b, glitches=glitches, lag=3)
+    ds = get_dataset("oxiod", tmp_path)
+    tr = ds.load_trial("handheld_data1_imu2")
+    out = tr.meta["reference"]["outliers"]
+    assert out["outlier_samples"] == 6 and out["jumps"] == 3 and out["unresolved_jumps"] == 0
+    assert 175.0 < out["largest_jump_deg"] < 180.0
+    bad = np.zeros(tr.n, bool)
+    bad[[800, 1200, 1201, 1202, 1203, 1800]] = True
+    assert np.array_equal(~np.isfinite(tr.quat_ref[:, 0]), bad) and not tr.eval_mask[bad].any()
+    rec = tr.meta["reference"]["body_alignment"]
+    # the Vicon rows lead by 3 samples; the synthetic gyro sample is the rate half a sample earlier
+    assert rec["lag_samples"] in (-3, -4) and rec["time_offset_s"] == pytest.approx(0.035, abs=1e-3)
+    assert abs(rec["angle_deg"] - 172.0) < 0.1 and rec["span"] == 10 and rec["loss"] == "huber"
+    truth = np.concatenate([m100.q[3:], np.repeat(m100.q[-1:], 3, axis=0)])       # the Vicon rows' pose
+    assert np.nanmax(angle_deg(tr.quat_ref, truth)) < 0.1
+    kept = ds.with_options(mask_outliers=False).load_trial("handheld_data1_imu2")
+    assert "outliers" not in kept.meta["reference"] and angle_deg(kept.quat_ref[800:801], truth[800:801])[0] > 170
+
+
 # -- RIDI --------------------------------------------------------------------------------------------------------
 def test_ridi_fixture_time_in_ns_and_tango_reference(tmp_path):
     m = L.motion(200.0, 15.0, seed=6)
