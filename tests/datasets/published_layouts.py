@@ -265,10 +265,15 @@ def write_imu0(seq: Path, m: Motion) -> Path:
     return path
 
 
-def write_euroc_gt(seq: Path, m: Motion) -> Path:
+def write_euroc_gt(seq: Path, m: Motion, b_w: np.ndarray | None = None, b_a: np.ndarray | None = None) -> Path:
+    """``state_groundtruth_estimate0/data.csv``: pose of the IMU, zero velocity, and the biases
+    ``b_w`` (rad/s), ``b_a`` (m/s²) per row (N, 3) that the ground truth estimates (default 0)."""
     path = seq / "mav0" / "state_groundtruth_estimate0" / "data.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
-    rows = [f"{ns}," + ",".join("%.17g" % v for v in np.r_[np.zeros(3), q, np.zeros(9)]) for ns, q in zip(_ns(m.t), m.q)]
+    b_w = np.zeros((m.n, 3)) if b_w is None else np.broadcast_to(b_w, (m.n, 3))
+    b_a = np.zeros((m.n, 3)) if b_a is None else np.broadcast_to(b_a, (m.n, 3))
+    rows = [f"{ns}," + ",".join("%.17g" % v for v in np.r_[np.zeros(3), q, np.zeros(3), bw, ba])
+            for ns, q, bw, ba in zip(_ns(m.t), m.q, b_w, b_a)]
     path.write_text(EUROC_GT_HEADER + "\n" + "\n".join(rows) + "\n")
     return path
 

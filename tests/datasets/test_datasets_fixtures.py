@@ -202,6 +202,31 @@ def test_euroc_fixture_resamples_ground_truth_onto_imu_time(tmp_path):
     assert tr.tags == ("room1", "medium") and tr.meta["reference"]["rate_hz"] == pytest.approx(200.0)
 
 
+def test_euroc_fixture_ground_truth_biases_recorded_and_optionally_subtracted(tmp_path):
+    m = L.motion(200.0, 12.0, seed=8)
+    b_w = np.array([-0.002, 0.021, 0.077]) + 0.004 * np.sin(0.3 * m.t)[:, None]     # rad/s, drifting (ADIS-like)
+    b_a = np.array([-0.013, 0.103, 0.093])                                          # m/s²
+    seq = tmp_path / "euroc" / "V2_01_easy"
+    L.write_imu0(seq, L.Motion(m.t, m.q, m.gyr + b_w, m.acc + b_a, m.mag))
+    gt = slice(200, None)                                                           # GT starts 1 s late
+    L.write_euroc_gt(seq, m.take(gt), b_w=b_w[gt], b_a=b_a)
+    ds = get_dataset("euroc", tmp_path)
+    raw = ds.load_trial("V2_01_easy")
+    assert np.allclose(raw.gyr, m.gyr + b_w) and raw.meta["bias_subtracted"] is False
+    bias = raw.meta["reference"]["imu_bias"]
+    assert np.allclose(bias["b_w_RS_S_mean_rad_s"], b_w[gt].mean(axis=0), atol=1e-6)
+    assert np.allclose(bias["b_a_RS_S_min_m_s2"], b_a) and np.allclose(bias["b_a_RS_S_max_m_s2"], b_a)
+    # the diagnostic sees through the bias: raw, it looks like a misalignment
+    c_raw, c = raw.meta["reference"]["consistency_raw"], raw.meta["reference"]["consistency"]
+    assert c_raw["misalignment_deg"] > 0.1 > 0.001 > c["misalignment_deg"]
+    assert c_raw["rate_rms_rad_s"] > 0.07 > 0.02 > c["rate_rms_rad_s"] and c["gravity_deg_median"] < 0.01 < 0.3 < c_raw["gravity_deg_median"]
+    sub = ds.with_options(subtract_bias=True).load_trial("V2_01_easy")
+    assert sub.meta["bias_subtracted"] is True
+    assert np.allclose(sub.gyr[200:], m.gyr[200:], atol=1e-9) and np.allclose(sub.acc, m.acc, atol=1e-9)
+    assert np.allclose(sub.gyr[:200], m.gyr[:200] + b_w[:200] - b_w[200], atol=1e-9)   # held before the GT starts
+    assert np.array_equal(sub.quat_ref, raw.quat_ref, equal_nan=True)
+
+
 def test_tumvi_fixture_mocap_gap_becomes_nan(tmp_path):
     m = L.motion(600.0, 12.0, seed=9)
     imu, mocap = m.take(slice(0, None, 3)), m.take(slice(0, None, 5))  # 200 Hz IMU, 120 Hz mocap
@@ -218,6 +243,9 @@ def test_tumvi_fixture_mocap_gap_becomes_nan(tmp_path):
     assert valid[(tr.t > 6.6) & (tr.t <= mocap.t[-1])].all() and not valid[tr.t > mocap.t[-1]].any()
     assert np.nanmax(angle_deg(tr.quat_ref, imu.q)) < 0.05
     assert 0.95 < tr.meta["reference"]["coverage"] < 0.97 and tr.ref_frame == "z-up, arbitrary heading"
+    # the authors' calibration: T_imu_marker = identity, no mocap time offset: read as is
+    assert "T_imu_marker = identity" in tr.meta["reference"]["source"] and "body_alignment" not in tr.meta["reference"]
+    assert "imu_bias" not in tr.meta["reference"] and "bias_subtracted" not in tr.meta
 
 
 def test_every_catalogued_dataset_has_train_and_test_splits():

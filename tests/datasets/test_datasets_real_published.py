@@ -5,7 +5,9 @@ import numpy as np
 import pytest
 
 from imubench.core import quat as Q
+from imubench.core.metrics import error_angles, rmse_deg
 from imubench.datasets import get_dataset
+from imubench.estimators import get_estimator
 
 OXIOD = ("handheld_data1_imu2", "handheld_data1_imu4", "trolley_data2_imu1", "trolley_data2_imu3")
 #: Vicon samples masked as jumps the gyroscope does not show, per file (measured)
@@ -85,3 +87,10 @@ def test_euroc_ground_truth_biases_recorded_and_subtracted(euroc):
         assert raw_c["misalignment_deg"] > 0.5 > 0.3 > deb_c["misalignment_deg"], name
         assert deb_c["rate_rms_rad_s"] < raw_c["rate_rms_rad_s"]
         assert np.allclose(Q.normalize(sub.quat_ref[inside]), tr.quat_ref[inside])
+        # VQF 6D: the ADIS16448's ~0.08 rad/s bias dominates its inclination error (measured: V1_02
+        # 5.44° -> 1.38°, V2_01 5.69° -> 0.71°)
+        err = {}
+        for label, trial in (("raw", tr), ("debiased", sub)):
+            e = error_angles(get_estimator("vqf").estimate(trial), trial.quat_ref)["inclination"]
+            err[label] = rmse_deg(e, trial.eval_mask)
+        assert err["raw"] > 4.0 > 2.0 > err["debiased"], (name, err)
