@@ -54,12 +54,14 @@ def info_cmd(name, data_root, trials, no_trials) -> None:
     """Citation, licence, source, layout, splits, and one row per trial (tags, duration, rate, sensors)."""
     info = dataset_info(name, data_root)
     console.print(f"[bold]{info['name']}[/]: {info['description']}", highlight=False)
-    for key in ("citation", "licence", "homepage", "layout", "path"):
+    for key in ("citation", "licence", "homepage", "source", "layout", "path"):
         if info.get(key):
             console.print(f"  [bold]{key}:[/] {info[key]}", highlight=False, soft_wrap=True)
     for d in info["downloads"]:
         console.print(f"  [bold]download:[/] {d['url']}" + (f" (sha256 {d['sha256']})" if d.get("sha256") else ""),
                       highlight=False, soft_wrap=True)
+    for rel, blob in info["git_blobs"].items():
+        console.print(f"  [bold]file:[/] {rel} (git blob {blob})", highlight=False, soft_wrap=True)
     if info.get("manual"):
         console.print(f"  [bold]manual:[/] {info['manual']}", highlight=False, soft_wrap=True)
     if info["options"]:
@@ -126,7 +128,8 @@ def verify_cmd(name, data_root, trials, show_all, no_checksums) -> None:
 @user_errors
 def fetch_cmd(name, data_root, urls, shas, strip, no_progress) -> None:
     """Download NAME from its official source (datasets.toml), resuming interrupted downloads,
-    checking sha256, and unpacking safely into the data root."""
+    checking sha256, unpacking safely into the data root, and checking the published files'
+    git blob ids where the catalogue lists them."""
     if shas and len(shas) != len(urls):
         raise click.UsageError("give one --sha256 per --url")
     downloads = [Download(url=u, sha256=(shas[i].lower() if shas else ""), strip=strip) for i, u in enumerate(urls)]
@@ -137,6 +140,8 @@ def fetch_cmd(name, data_root, urls, shas, strip, no_progress) -> None:
         sys.exit(EXIT_CHECK_FAILED)
     for url, path, sha in res.files:
         console.print(f"{url}\n  -> {path}\n  sha256 {sha}", highlight=False, soft_wrap=True)
+    for rel, blob in res.blobs:
+        console.print(f"[green]ok[/] {rel}: git blob {blob} (the published file)", highlight=False, soft_wrap=True)
     console.print(f"[green]{res.extracted} files[/] in {res.target}", highlight=False)
 
 

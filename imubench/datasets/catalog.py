@@ -35,11 +35,13 @@ def dataset_rows(data_root: str | os.PathLike | None = None) -> list[dict[str, A
 
 
 def dataset_info(name: str, data_root: str | os.PathLike | None = None) -> dict[str, Any]:
-    """Catalogue entry plus local state: citation, licence, homepage, layout, path, splits."""
+    """Catalogue entry plus local state: citation, licence, homepage, source, layout, git blob ids,
+    path, splits."""
     ad = get_dataset(name, data_root)
     e = dataset_entry(ad.name)
-    info: dict[str, Any] = {k: e.get(k, "") for k in ("citation", "licence", "homepage", "layout", "manual")}
+    info: dict[str, Any] = {k: e.get(k, "") for k in ("citation", "licence", "homepage", "source", "layout", "manual")}
     info.update(name=ad.name, description=ad.description, downloads=e.get("downloads", []),
+                git_blobs=e.get("git_blobs", {}),
                 options=getattr(ad, "options", {}), present=ad.is_present(),
                 path=str(ad.path) if ad.requires_data and ad.data_root is not None else None)
     info["splits"] = {k: len(v) for k, v in ad.splits().items()} if info["present"] else {}

@@ -10,6 +10,11 @@
   over ``max_total_bytes`` or a compression ratio over ``max_ratio`` raise
   :class:`UnsafeArchiveError`. Extraction streams each member and stops if it yields more bytes
   than it declared.
+- Files listed in ``[datasets.NAME.git_blobs]`` (paths relative to the dataset folder) are checked
+  after extraction against their **git blob id** (SHA-1 of ``b"blob <size>\\0" + content``: what
+  a repository's commit names them by, so an archive GitHub builds on the fly can still be
+  checked file by file). A missing or different file raises :class:`FetchError` /
+  :class:`ChecksumError`; the archive and the bad files are deleted so that a rerun downloads anew.
 """
 from __future__ import annotations
 
@@ -32,7 +37,7 @@ from .base import DataNotFoundError, dataset_class, resolve_data_root
 from .config import dataset_entry
 
 __all__ = ["Download", "FetchError", "ChecksumError", "UnsafeArchiveError", "FetchUnavailableError", "download",
-           "extract_archive", "fetch_dataset", "sha256_file"]
+           "extract_archive", "fetch_dataset", "sha256_file", "git_blob_sha1", "check_git_blobs"]
 
 MAX_TOTAL_BYTES = 200 * 2**30     # no dataset of the paper comes near 200 GiB unpacked
 MAX_MEMBERS = 500_000
@@ -88,6 +93,24 @@ def sha256_file(path: Path) -> str:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+def git_blob_sha1(path: Path) -> str:
+    """Git's blob id of a file: SHA-1 of ``b"blob <size>\\0"`` followed by its bytes (hex)."""
+    h = hashlib.sha1(f"blob {Path(path).stat().st_size}\0".encode())
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def check_git_blobs(folder: Path, blobs: dict[str, str]) -> list[tuple[str, str, str | None]]:
+    """``[(relative path, expected blob id, found blob id or None when the file is missing)]``."""
+    out = []
+    for rel, want in sorted(blobs.items()):
+        p = Path(folder) / rel
+        out.append((rel, want.lower(), git_blob_sha1(p) if p.is_file() else None))
+    return out
 
 
 # -- download -------------------------------------------------------------------------------------
@@ -283,6 +306,7 @@ class FetchResult:
     target: Path
     files: list[tuple[str, Path, str]]   # (url, downloaded file, sha256)
     extracted: int
+    blobs: list[tuple[str, str]]         # (file relative to target, git blob id): checked and equal
 
 
 def configured_downloads(name: str) -> list[Download]:
@@ -291,7 +315,8 @@ def configured_downloads(name: str) -> list[Download]:
 
 def fetch_dataset(name: str, data_root: str | os.PathLike | None = None, downloads: list[Download] | None = None,
                   *, progress: bool = True, keep_archives: bool = True, **limits: Any) -> FetchResult:
-    """Download and unpack dataset ``name`` into ``<data root>/<its path>``.
+    """Download and unpack dataset ``name`` into ``<data root>/<its path>``, then check the files
+    of ``[datasets.NAME.git_blobs]``.
 
     ``downloads`` overrides the ``datasets.toml`` entries (tests and mirrors). Without any,
     :class:`FetchUnavailableError` carries the manual instructions from ``datasets.toml``.
@@ -319,5 +344,21 @@ def fetch_dataset(name: str, data_root: str | os.PathLike | None = None, downloa
             extracted += 1
         if d.extract and not keep_archives:
             path.unlink()
-    return FetchResult(cls.name, target, files, extracted)
+    blobs = dataset_entry(cls.name).get("git_blobs", {})
+    checked = check_git_blobs(target, blobs)
+    missing = [rel for rel, _, got in checked if got is None]
+    wrong = [(rel, want, got) for rel, want, got in checked if got is not None and got != want]
+    if missing or wrong:
+        for _, p, _ in files:                       # the cached download is what went wrong
+            p.unlink(missing_ok=True)
+        for rel, _, _ in wrong:
+            (target / rel).unlink()
+    if missing:
+        have = sorted(p.relative_to(target).as_posix() for p in target.rglob("*") if p.is_file())[:20]
+        raise FetchError(f"{cls.name}: the download does not contain {', '.join(missing)} (expected in {target}; "
+                         f"found: {', '.join(have) or 'nothing'}); the download was deleted")
+    if wrong:
+        raise ChecksumError(f"{cls.name}: " + "; ".join(f"{rel}: git blob {got}, expected {want}" for rel, want, got in wrong)
+                            + " (not the published file); it and the download were deleted, run the command again")
+    return FetchResult(cls.name, target, files, extracted, [(rel, want) for rel, want, _ in checked])
 

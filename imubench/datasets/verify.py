@@ -3,7 +3,7 @@
 Checks per trial (each a :class:`Problem` with a severity):
 
 - ``load``: the trial cannot be loaded (error; the command exits 1);
-- ``checksum``: a file differs from the published one (sha256 in ``datasets.toml``; error);
+- ``checksum``: a file differs from the published one (sha256 or git blob id in ``datasets.toml``; error);
 - ``reference_gaps``: NaN spans of the reference (count, longest, share of evaluated samples);
 - ``time_gaps``: intervals longer than twice the median sample period;
 - ``duplicates`` / ``cleanup``: rows the adapter dropped (duplicates, an unterminated last line),
@@ -107,14 +107,24 @@ def _sha256(path: Path) -> str:
 
 
 def check_checksums(adapter: DatasetAdapter, files: list[Path]) -> list[Problem]:
-    """Compare ``files`` with ``[datasets.NAME.checksums]`` (paths relative to the dataset folder)."""
-    sums = dataset_entry(adapter.name).get("checksums", {})
+    """Compare ``files`` with ``[datasets.NAME.checksums]`` (sha256) and ``[datasets.NAME.git_blobs]``
+    (git blob ids), paths relative to the dataset folder."""
+    from .fetch import git_blob_sha1
+
+    entry = dataset_entry(adapter.name)
+    sums = entry.get("checksums", {})
+    blobs = entry.get("git_blobs", {})
     out = []
     for p in files:
         try:
             rel = Path(p).resolve().relative_to(adapter.path.resolve()).as_posix()
         except ValueError:
             continue
+        blob = blobs.get(rel)
+        got_blob = git_blob_sha1(Path(p)) if blob and Path(p).is_file() else blob
+        if got_blob != blob:
+            out.append(Problem("checksum", "error", f"{rel}: git blob {got_blob[:12]}… differs from the published "
+                                                    f"file's {blob[:12]}… (modified or corrupted copy)"))
         want = sums.get(rel)
         if want and Path(p).is_file():
             got = _sha256(Path(p))

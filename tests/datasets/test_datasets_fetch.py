@@ -236,3 +236,121 @@ def test_malicious_archive_through_fetch(tmp_path, server):
     with pytest.raises(UnsafeArchiveError):
         fetch_dataset("repoimu", tmp_path / "root", [Download(server.url("/evil.zip"), sha(data))], progress=False)
     assert not list(tmp_path.rglob("evil.txt"))
+
+
+# -- Sassari: the authors' release v5 as a GitHub commit archive, checked by git blob ids ---------------------------
+SASSARI_COMMIT = "a2011241c7be334d04b4c6a53011f46d9f91b7df"
+SASSARI_BLOBS = {"fast_v4.mat": "60c2be46232f86d3c67b4c9f01cb5c30b754e7b2",
+                 "medium_v4.mat": "7ddf6c4a306092a7ea1c127b02e4e4c1c43a73e2",
+                 "slow_v4.mat": "fa8b21b26ceab9e2a7ad0ae706a1eb1127395358"}
+SASSARI_ARCHIVE = f"/marcocaruso/mimu_optical_dataset_caruso_sassari/archive/{SASSARI_COMMIT}.zip"
+
+
+def git_blob(data: bytes) -> str:
+    return hashlib.sha1(b"blob %d\0" % len(data) + data).hexdigest()
+
+
+def sassari_zip(tmp_path, stems=("fast_v4", "medium_v4", "slow_v4")) -> tuple[bytes, dict[str, str]]:
+    """A GitHub-style archive of the release (top folder <repo>-<commit>/, the .mat files at its
+    top level next to LICENSE.txt, README.md and the set-up picture) and the files' blob ids."""
+    src = tmp_path / "sassari-src"
+    for i, stem in enumerate(stems):
+        L.write_sassari(src, stem, L.motion(100.0, 8.0, seed=30 + i))
+    top = f"mimu_optical_dataset_caruso_sassari-{SASSARI_COMMIT}/"
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr(top, "")
+        zf.writestr(top + "LICENSE.txt", "MIT License\n\nCopyright (c) 2021 Marco Caruso\n")
+        zf.writestr(top + "README.md", "# mimu_optical_dataset_caruso_sassari\n")
+        zf.writestr(top + "1619619646-3053265616.png", b"\x89PNG\r\n")
+        for p in sorted(src.glob("*.mat")):
+            zf.write(p, top + p.name)
+    return buf.getvalue(), {p.name: git_blob(p.read_bytes()) for p in src.glob("*.mat")}
+
+
+def local_catalogue(tmp_path, monkeypatch, url: str, blobs: dict[str, str]):
+    """The shipped datasets.toml with Sassari's archive URL and blob ids replaced (a mirror)."""
+    from imubench.datasets.config import config_path
+    text = config_path().read_text(encoding="utf-8")
+    text = text.replace(f"https://github.com{SASSARI_ARCHIVE}", url)
+    for name, blob in blobs.items():
+        text = text.replace(SASSARI_BLOBS[name], blob)
+    path = tmp_path / "datasets.toml"
+    path.write_text(text, encoding="utf-8")
+    monkeypatch.setenv("IMUBENCH_DATASETS_TOML", str(path))
+
+
+def test_git_blob_id_is_gits():
+    import tempfile
+    from pathlib import Path
+    from imubench.datasets.fetch import git_blob_sha1
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "f"
+        p.write_bytes(b"hello\n")
+        assert git_blob_sha1(p) == "ce013625030ba8dba906f756967f9e9ca394464a"     # `git hash-object`
+        p.write_bytes(b"")
+        assert git_blob_sha1(p) == "e69de29bb2d1d6434b8b29ae775ad8c2e48c5391"
+
+
+def test_sassari_catalogue_entry_is_the_authors_release():
+    from imubench.datasets.config import dataset_entry
+    e = dataset_entry("sassari")
+    assert [d["url"] for d in e["downloads"]] == [f"https://github.com{SASSARI_ARCHIVE}"]
+    assert e["downloads"][0]["strip"] == 1 and e["git_blobs"] == SASSARI_BLOBS
+    assert e["licence"].startswith("MIT") and "LICENSE.txt" in e["licence"]
+    assert "Heuristic Approach for Suboptimal Parameters Tuning" in e["citation"]
+    assert "IEEE Sensors Journal 21(3):3408-3419, 2021" in e["citation"] and "doi:10.1109/JSEN.2020.3024806" in e["citation"]
+    assert "v5" in e["source"] and SASSARI_COMMIT in e["source"] and "_v4.mat" in e["source"] + e["layout"]
+    assert "manual" not in e
+
+
+def test_sassari_fetch_info_verify_as_a_user_types_them(tmp_path, server, monkeypatch):
+    data, blobs = sassari_zip(tmp_path)
+    server.files[SASSARI_ARCHIVE] = data
+    local_catalogue(tmp_path, monkeypatch, server.url(SASSARI_ARCHIVE), blobs)
+    root = tmp_path / "data"
+    res = CliRunner().invoke(main, ["datasets", "fetch", "sassari", "--data-root", str(root)])
+    assert res.exit_code == 0, res.output
+    out = " ".join(res.output.split())
+    for name, blob in blobs.items():
+        assert f"ok {name}: git blob {blob} (the published file)" in out
+        assert (root / "sassari" / name).is_file()
+    assert "6 files" in out and (root / "sassari" / "LICENSE.txt").is_file()
+    res = CliRunner().invoke(main, ["datasets", "info", "sassari", "--data-root", str(root)], env={"COLUMNS": "250"})
+    assert res.exit_code == 0, res.output
+    out = " ".join(res.output.split())
+    assert "Caruso, A. M. Sabatini, M. Knaflitz, M. Gazzoni, U. Della Croce, A. Cereatti" in out
+    assert "doi:10.1109/JSEN.2020.3024806" in out and "licence: MIT" in out
+    assert f"source: release v5 of the authors' repository (tag v5 = commit {SASSARI_COMMIT})" in out
+    assert f"file: fast_v4.mat (git blob {blobs['fast_v4.mat']})" in out
+    assert "train (9)" in out and "test (9)" in out and "fast_v4_AP1" in out and "slow_v4_XS2" in out
+    res = CliRunner().invoke(main, ["datasets", "verify", "sassari", "--data-root", str(root), "-t", "fast_v4_*"])
+    assert res.exit_code == 0 and "6 trials loaded" in res.output, res.output
+    mat = root / "sassari" / "fast_v4.mat"                          # a modified copy (its text header): verify names it
+    mat.write_bytes(mat.read_bytes().replace(b"MATLAB 5.0 MAT-file", b"MATLAB 5.0 MAT-FILE", 1))
+    res = CliRunner().invoke(main, ["datasets", "verify", "sassari", "--data-root", str(root), "-t", "fast_v4_AP1"],
+                             env={"COLUMNS": "250"})
+    assert res.exit_code == 1 and "fast_v4.mat: git blob" in res.output, res.output
+
+
+def test_sassari_fetch_rejects_files_that_are_not_the_published_ones(tmp_path, server):
+    data, _ = sassari_zip(tmp_path)                    # fixture files: not the authors' blobs
+    server.files["/v5.zip"] = data
+    root = tmp_path / "root"
+    with pytest.raises(ChecksumError, match=r"fast_v4\.mat: git blob [0-9a-f]{40}, expected "
+                                            + SASSARI_BLOBS["fast_v4.mat"]):
+        fetch_dataset("sassari", root, [Download(server.url("/v5.zip"), strip=1)], progress=False)
+    assert not list((root / "sassari").glob("*.mat")) and not list((root / ".downloads").iterdir())
+    assert (root / "sassari" / "LICENSE.txt").is_file()
+    res = CliRunner().invoke(main, ["datasets", "fetch", "sassari", "--data-root", str(root), "--no-progress",
+                                    "--url", server.url("/v5.zip"), "--strip", "1"])
+    assert res.exit_code == 1 and "not the published file" in res.output
+
+
+def test_sassari_fetch_names_a_missing_file(tmp_path, server, monkeypatch):
+    data, blobs = sassari_zip(tmp_path, stems=("fast_v4", "medium_v4"))
+    server.files[SASSARI_ARCHIVE] = data
+    local_catalogue(tmp_path, monkeypatch, server.url(SASSARI_ARCHIVE), {**blobs, "slow_v4.mat": "0" * 40})
+    with pytest.raises(FetchError, match=r"does not contain slow_v4\.mat .*found: 1619619646-3053265616\.png, "
+                                         r"LICENSE\.txt, README\.md, fast_v4\.mat, medium_v4\.mat"):
+        fetch_dataset("sassari", tmp_path / "root", progress=False)

@@ -114,6 +114,40 @@ def test_sassari_fixture_aligns_every_unit(tmp_path, m100):
     assert ds.trial_number("medium_v4_SH1") == 3                  # only one file: medium is first
 
 
+def test_sassari_rotation_windows_as_segments(tmp_path, m100):
+    _, units = L.write_sassari(tmp_path / "sassari", "slow_v4", m100)
+    n = m100.n
+    full = get_dataset("sassari", tmp_path).load_trial("slow_v4_XS1")
+    seg = full.meta["segments"]
+    assert list(seg) == ["indz", "indx", "indy", "indarb"]
+    assert seg["indz"] == {"window": "first single-axis rotation", "start": 0, "stop": n // 4, "t_start_s": 0.0,
+                           "t_stop_s": n // 4 / 100.0, "samples_listed": 2}
+    assert seg["indarb"]["window"] == "3D rotation" and seg["indarb"]["stop"] == n
+    ds = get_dataset("sassari", tmp_path).with_options(segments=True)
+    names = ds.trial_names()
+    assert len(names) == 6 * 5 and names[:5] == ["slow_v4_AP1", "slow_v4_AP1_indarb", "slow_v4_AP1_indx",
+                                                 "slow_v4_AP1_indy", "slow_v4_AP1_indz"]
+    tr = ds.load_trial("slow_v4_XS1_indx")
+    inside = np.zeros(n, bool)
+    inside[n // 4 - 1:n // 2] = True                                   # MATLAB rows n/4 .. n/2
+    assert np.array_equal(tr.eval_mask, inside & full.eval_mask) and tr.tags[-2:] == ("segment", "indx")
+    assert np.array_equal(tr.quat_ref, full.quat_ref, equal_nan=True) and np.array_equal(tr.gyr, full.gyr)
+    assert ds.trial_number("slow_v4_XS1_indx") == ds.trial_number("slow_v4_XS1") == 5
+    assert set(ds.splits()["train"]) >= {"slow_v4_XS1", "slow_v4_XS1_indx"}
+
+
+def test_sassari_window_that_is_not_sample_indices_is_an_error_naming_it(tmp_path, m100):
+    import scipy.io
+    path, _ = L.write_sassari(tmp_path / "sassari", "fast_v4", m100)
+    mat = scipy.io.loadmat(path)
+    mat["indy"] = np.array([[0.5, 12.25]])                             # seconds, not indices
+    scipy.io.savemat(path, {k: v for k, v in mat.items() if not k.startswith("__")})
+    ds = get_dataset("sassari", tmp_path).with_options(segments=True)
+    assert "not sample indices" in ds.load_trial("fast_v4_AP1").meta["segments"]["indy"]["error"]
+    with pytest.raises(ValueError, match=r"fast_v4\.mat: field 'indy': not sample indices 1\.\.2500"):
+        ds.load_trial("fast_v4_AP1_indy")
+
+
 # -- OxIOD ------------------------------------------------------------------------------------------------------
 def test_oxiod_fixture_units_quaternion_order_and_alignment(tmp_path, m100):
     b = L.rotation((0.05, 0.02, 1.0), 178.0)                      # Vicon object ~180° from the phone
