@@ -219,26 +219,51 @@ def write_ridi(root: Path, name: str, m: Motion, t0_ns: float = 3.0761134e12, ma
 
 
 # -- RoNIN ------------------------------------------------------------------------------------------------
-def write_ronin(root: Path, group: str, name: str, m: Motion, start_frame: int = 100, t0: float = 1234.5) -> Path:
-    """``root/<group>/<name>/data.hdf5`` + ``info.json`` in the released layout."""
+RONIN_CALIBRATION = {"imu_init_gyro_bias": [0.0123, -0.0071, 0.0042], "imu_acce_bias": [0.05, -0.11, 0.21],
+                     "imu_acce_scale": [1.01, 0.985, 1.02]}
+
+
+def write_ronin(root: Path, group: str, name: str, m: Motion, start_frame: int = 100, t0: float = 1234.5,
+                ekf: bool = True, calibration: dict | None = None) -> Path:
+    """``root/<group>/<name>/data.hdf5`` + ``info.json`` in the released layout (the authors'
+    ``compile_dataset_h5.py``): raw streams the authors' loader calibrates (``gyro_uncalib`` with
+    the initial gyro bias, ``acce`` with bias and scale), ``game_rv`` in its own z-up frame (another
+    heading), ``tango_ori`` of the second device, whose first sample with ``start_calibration``
+    (IMU -> Tango device) gives the IMU's pose in the Tango frame = the truth; ``ekf_ori`` only
+    when ``ekf``."""
+    cal = dict(RONIN_CALIBRATION, **(calibration or {}))
     d = root / group / name
     d.mkdir(parents=True, exist_ok=True)
-    tango = Q.mul(Q.from_heading(0.5), Q.mul(m.q, rotation((0, 1, 0), 40)))   # another device
+    start_cal = rotation((0.2, 1, -0.3), 37.0)                           # IMU device -> Tango device
+    tango = Q.mul(m.q, Q.conj(start_cal))
+    tango[1:] = Q.mul(tango[1:], rotation((0, 1, 0), 5.0))              # the devices move apart after the start
+    game_rv = Q.mul(Q.from_heading(0.7), m.q)
+    gyro_uncalib = m.gyr + np.asarray(cal["imu_init_gyro_bias"])
+    acce = m.acc / np.asarray(cal["imu_acce_scale"]) + np.asarray(cal["imu_acce_bias"])
+    grav = Q.rotate(Q.conj(m.q), np.array([0.0, 0.0, 9.81]))
     with h5py.File(d / "data.hdf5", "w") as f:
         s = f.create_group("synced")
         s["time"] = t0 + m.t
-        s["gyro"] = m.gyr
-        s["gyro_uncalib"] = m.gyr + 0.01
-        s["acce"] = m.acc
+        s["gyro"] = gyro_uncalib - 0.9 * np.asarray(cal["imu_init_gyro_bias"])   # Android's own (drifting) bias estimate
+        s["gyro_uncalib"] = gyro_uncalib
+        s["acce"] = acce
         s["magnet"] = m.mag
-        s["game_rv"] = m.q
-        s["rv"] = m.q
+        s["game_rv"] = game_rv
+        s["rv"] = Q.mul(Q.from_heading(-0.2), m.q)
+        s["grav"] = grav
+        s["linacce"] = m.acc - grav
         p = f.create_group("pose")
         p["tango_pos"] = np.zeros((m.n, 3))
         p["tango_ori"] = tango
-        p["ekf_ori"] = m.q
-    (d / "info.json").write_text(json.dumps({"device": "asus4", "start_frame": start_frame, "imu_init_gyro_bias": [0, 0, 0],
-                                             "imu_acce_bias": [0, 0, 0], "imu_acce_scale": [1, 1, 1]}))
+        if ekf:
+            p["ekf_ori"] = Q.mul(Q.from_heading(-1.1), Q.mul(m.q, rotation((1, 0, 0), 1.0)))
+    info = {"type": "annotated", "length": float(m.t[-1]), "date": "01/02/19", "device": "asus4",
+            "imu_reference_time": 1.5e18, "tango_reference_time": 1.5e18, **cal,
+            "imu_end_gyro_bias": [0.013, -0.007, 0.004], "gyro_integration_error": 12.3, "grv_ori_error": 4.5,
+            "ekf_ori_error": 2.1 if ekf else 400.0, "start_calibration": [float(v) for v in start_cal],
+            "end_calibration": [float(v) for v in start_cal], "imu_time_offset": -0.012,
+            "align_tango_to_body": [1.0, 0.0, 0.0, 0.0], "start_frame": start_frame}
+    (d / "info.json").write_text(json.dumps(info))
     return d / "data.hdf5"
 
 

@@ -245,13 +245,15 @@ def test_oxiod_row_count_mismatch(tmp_path, m):
 
 
 def test_ronin_missing_key_and_bad_info(tmp_path, m):
+    # pose/ekf_ori is optional (the dataset's README); the reference the authors test with is not
     path = L.write_ronin(tmp_path / "ronin", "train_dataset_1", "a001_1", m)
     with h5py.File(path, "r+") as f:
-        del f["pose/ekf_ori"]
-    with pytest.raises(DatasetFormatError, match=r"data.hdf5: field 'pose/ekf_ori': key missing"):
+        del f["synced/game_rv"]
+    with pytest.raises(DatasetFormatError, match=r"data.hdf5: field 'synced/game_rv': key missing"):
         get_dataset("ronin", tmp_path).load_trial("a001_1")
     L.write_ronin(tmp_path / "ronin", "train_dataset_1", "a001_1", m)
-    (path.parent / "info.json").write_text(json.dumps({"start_frame": 10**7}))
+    info = json.loads((path.parent / "info.json").read_text())
+    (path.parent / "info.json").write_text(json.dumps({**info, "start_frame": 10**7}))
     with pytest.raises(DatasetFormatError, match=r"info.json: field 'start_frame'"):
         get_dataset("ronin", tmp_path).load_trial("a001_1")
 

@@ -1,6 +1,8 @@
 """Each adapter on fixture files written in its dataset's published layout from synthetic motion:
 the recovered trial must match the synthetic truth (time, units, frames, quaternion order)."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -210,11 +212,51 @@ def test_ronin_fixture_marks_reference_as_not_independent(tmp_path):
     ds = get_dataset("ronin", tmp_path)
     assert ds.trial_names() == ["a000_1", "a043_2"]
     tr = ds.load_trial("a043_2")
-    assert np.allclose(tr.t, m.t) and np.allclose(tr.gyr, m.gyr) and np.allclose(tr.acc, m.acc)
-    assert np.nanmax(angle_deg(tr.quat_ref, m.q)) < 1e-5
-    assert not tr.eval_mask[:150].any() and tr.eval_mask[150:].all()
+    assert np.allclose(tr.t, m.t) and np.allclose(tr.mag, m.mag)
+    assert not tr.eval_mask[:150].any() and tr.eval_mask[150:].all() and tr.meta["start_frame"] == 150
     assert "reference_not_independent" in tr.tags and tr.meta["reference"]["independent"] is False
     assert "second device" in tr.meta["reference"]["note"] and tr.meta["device"] == "asus4"
+
+
+def test_ronin_calibrated_as_the_authors_loader(tmp_path):
+    """gyro_uncalib − imu_init_gyro_bias, imu_acce_scale·(acce − imu_acce_bias), game_rv rotated
+    into the Tango frame through tango_ori[0] and start_calibration."""
+    m = L.motion(200.0, 10.0, seed=7)
+    L.write_ronin(tmp_path / "ronin", "seen_subjects_test_set", "a001_3", m)
+    ds = get_dataset("ronin", tmp_path)
+    tr = ds.load_trial("a001_3")
+    assert np.allclose(tr.gyr, m.gyr, atol=1e-12) and np.allclose(tr.acc, m.acc, atol=1e-12)
+    assert np.nanmax(angle_deg(tr.quat_ref, m.q)) < 1e-5                       # the Tango frame = the truth's
+    ref = tr.meta["reference"]
+    assert ref["source"].startswith("synced/game_rv") and ref["frame_rotation_tilt_deg"] < 1e-6
+    assert ref["ori_errors"] == {"grv_ori_error": 4.5, "ekf_ori_error": 2.1, "gyro_integration_error": 12.3}
+    assert tr.meta["calibration"]["imu_acce_scale"] == L.RONIN_CALIBRATION["imu_acce_scale"]
+    assert ref["consistency"]["rate_rms_rad_s"] < 0.02 and ref["consistency"]["gravity_deg_median"] < 0.01
+    ekf = ds.with_options(reference="ekf_ori").load_trial("a001_3")
+    assert ekf.meta["reference"]["source"].startswith("pose/ekf_ori")
+    err = angle_deg(ekf.quat_ref, m.q)          # the fixture's ekf_ori is 1° off in the body frame; the
+    assert err[0] < 1e-6 and 0.5 < err.max() < 2.0  # authors' rotation pins its first sample onto the Tango pose
+    with pytest.raises(ValueError, match=r"option reference = 'tango'"):
+        ds.with_options(reference="tango")
+
+
+def test_ronin_sequence_without_ekf_ori_loads_and_missing_calibration_is_named(tmp_path):
+    m = L.motion(200.0, 6.0, seed=9)
+    L.write_ronin(tmp_path / "ronin", "train_dataset_2", "a012_1", m, ekf=False)
+    ds = get_dataset("ronin", tmp_path)
+    tr = ds.load_trial("a012_1")
+    assert np.nanmax(angle_deg(tr.quat_ref, m.q)) < 1e-5 and tr.meta["reference"]["ori_errors"]["ekf_ori_error"] == 400.0
+    with pytest.raises(ValueError, match=r"a012_1/data\.hdf5: field 'pose/ekf_ori': key missing"):
+        ds.with_options(reference="ekf_ori").load_trial("a012_1")
+    info = tmp_path / "ronin" / "train_dataset_2" / "a012_1" / "info.json"
+    data = json.loads(info.read_text())
+    del data["imu_acce_scale"]
+    info.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match=r"info\.json: field 'imu_acce_scale': missing \(the authors' loader calibrates"):
+        ds.load_trial("a012_1")
+    info.unlink()
+    with pytest.raises(FileNotFoundError, match=r"info\.json \(it holds the calibration\): file not found"):
+        ds.load_trial("a012_1")
 
 
 # -- EuRoC and TUM-VI -----------------------------------------------------------------------------------------------
