@@ -285,21 +285,27 @@ def estimate_level(q: np.ndarray, acc: np.ndarray, gyr: np.ndarray, *, min_stati
     return Q.from_two_vectors(up, np.array([0.0, 0.0, 1.0])), rec
 
 
-def consistency(t: np.ndarray, gyr: np.ndarray, acc: np.ndarray, q: np.ndarray) -> dict[str, float]:
+def consistency(t: np.ndarray, gyr: np.ndarray, acc: np.ndarray, q: np.ndarray, span: int = 1,
+                max_lag: int = 0) -> dict[str, float]:
     """How well a sensor -> reference quaternion agrees with the IMU (a diagnostic).
 
     ``rate_rms_rad_s``: RMS of reference body rate minus gyroscope; ``gravity_deg_median``:
     median angle between the reference's "up" (``q* ⊗ z ⊗ q``, sensor frame) and the measured
     specific force over near-static samples (all samples when too few are static);
     ``misalignment_deg``: the rotation angle a rate-based body alignment would apply.
-    NaN where it cannot be computed.
+    NaN where it cannot be computed. ``span`` > 1: rates over that many sample intervals (for a
+    reference whose sample-to-sample noise would dominate one-sample rates; recorded as
+    ``rate_span_samples``); ``max_lag``: the misalignment's fit searches whole-sample lags too
+    (the rate RMS is taken as the samples are paired).
     """
     out = {"rate_rms_rad_s": float("nan"), "gyro_rms_rad_s": float("nan"), "gravity_deg_median": float("nan"),
            "misalignment_deg": float("nan")}
+    if span != 1:
+        out["rate_span_samples"] = float(span)
     valid = np.all(np.isfinite(q), axis=1)
     if valid.sum() < 3:
         return out
-    w_ref, g_mid, ok = _rate_pairs(t, gyr, q, 20.0, None)
+    w_ref, g_mid, ok = _rate_pairs(t, gyr, q, 20.0, None, span)
     if ok.any():
         out["rate_rms_rad_s"] = float(np.sqrt(np.mean(np.sum((w_ref[ok] - g_mid[ok]) ** 2, axis=1))))
         out["gyro_rms_rad_s"] = float(np.sqrt(np.mean(np.sum(g_mid[ok] ** 2, axis=1))))
@@ -308,7 +314,7 @@ def consistency(t: np.ndarray, gyr: np.ndarray, acc: np.ndarray, q: np.ndarray) 
     up = Q.rotate(Q.conj(q[use]), np.array([0.0, 0.0, 1.0]))
     an = acc[use] / np.linalg.norm(acc[use], axis=1, keepdims=True)
     out["gravity_deg_median"] = float(np.degrees(np.median(np.arccos(np.clip(np.sum(up * an, axis=1), -1, 1)))))
-    qb, rec = estimate_body_alignment(t, gyr, q, min_excitation=0.1)
+    qb, rec = estimate_body_alignment(t, gyr, q, min_excitation=0.1, span=span, max_lag=max_lag)
     if qb is not None:
         out["misalignment_deg"] = rec["angle_deg"]
     return out

@@ -358,7 +358,8 @@ def fetch_dataset(name: str, data_root: str | os.PathLike | None = None, downloa
         raise FetchError(f"{cls.name}: the download does not contain {', '.join(missing)} (expected in {target}; "
                          f"found: {', '.join(have) or 'nothing'}); the download was deleted")
     if wrong:
-        raise ChecksumError(f"{cls.name}: " + "; ".join(f"{rel}: git blob {got}, expected {want}" for rel, want, got in wrong)
-                            + " (not the published file); it and the download were deleted, run the command again")
+        found = "; ".join(f"{rel}: git blob {got}, expected {want}" for rel, want, got in wrong)
+        raise ChecksumError(f"{cls.name}: {found} (not the published file); it and the download were deleted, "
+                            "run the command again")
     return FetchResult(cls.name, target, files, extracted, [(rel, want) for rel, want, _ in checked])
 

@@ -9,18 +9,22 @@ rotation x/y/z/w (scalar **last**), the Vicon object -> Vicon world.
 Conversions: Core Motion reports acceleration with gravity pointing down (a phone lying face up
 reads gravity_z = −1 G), so specific force = −(gravity + user_acc) · 9.80665 m/s². The Time column
 of ``syn/`` files keeps about three significant digits (e.g. ``1.50E+11``), so time is rebuilt as
-``k / 100 s``. The Vicon object frame is not the phone's IMU frame (the marker body is defined
-independently; on real files the two differ by ~170–176° about z and ~2° of tilt), so the
-IMU -> object rotation is estimated per trial from angular rates (option ``align_body``): rates
-over 10 samples (0.1 s; one-sample reference rates are dominated by the Vicon's sample noise),
-a Huber loss, and a whole-sample lag search of ±25 samples (the ``syn`` pairs are offset by up to
-~50 ms). The Vicon world is z-up with arbitrary heading.
+``k / 100 s``. ``large scale`` (no Vicon) and the Android ``nexus 5`` recordings (other sign
+conventions) are not indexed.
+
+The Vicon object frame is not the phone's IMU frame (the marker body is defined independently;
+on real files the two differ by ~170–176° about z and ~2° of tilt), so the IMU -> object
+rotation is estimated per trial from angular rates (option ``align_body``): rates over 10
+samples (0.1 s; one-sample reference rates are dominated by the Vicon's sample noise), a Huber
+loss, and a whole-sample lag search of ±25 samples (the ``syn`` pairs are offset by up to
+~50 ms); the rate diagnostic ``consistency`` uses the same 10-sample rates. The Vicon world is
+z-up with arbitrary heading.
 
 Reference outliers (option ``mask_outliers``): the Vicon quaternions jump for one or a few
-samples (up to 180°) where the gyroscope shows nothing; :func:`~imubench.datasets.align.reference_outliers`
-finds them by comparing rotation angles between samples (no alignment needed) and they become
-reference gaps (NaN, not scored), counted in ``meta["reference"]["outliers"]``. ``large scale`` (no Vicon) and the Android ``nexus 5`` recordings (other sign
-conventions) are not indexed.
+samples (up to 180°) where the gyroscope shows nothing;
+:func:`~imubench.datasets.align.reference_outliers` finds them by comparing rotation angles
+between samples (no alignment needed) and they become reference gaps (NaN, not scored),
+counted in ``meta["reference"]["outliers"]``.
 """
 from __future__ import annotations
 
@@ -115,7 +119,8 @@ class OxIODDataset(CatalogAdapter):
                                          "(rows out of order?)")
         t = np.arange(n) / FS
         ref = {"source": "Vicon object pose (viK.csv rotation x,y,z,w) -> Vicon world", **qrec,
-               "header_steps_not_1": int(np.sum(np.diff(frames) != 1)), "consistency_raw": consistency(t, gyr, acc, q)}
+               "header_steps_not_1": int(np.sum(np.diff(frames) != 1)),
+               "consistency_raw": consistency(t, gyr, acc, q, span=ALIGN["span"], max_lag=ALIGN["max_lag"])}
         if self.options["mask_outliers"]:
             bad, ref["outliers"] = reference_outliers(t, gyr, q, jump_deg=JUMP_DEG, max_run=MAX_OUTLIER_RUN)
             q[bad] = np.nan
@@ -123,10 +128,11 @@ class OxIODDataset(CatalogAdapter):
             # trolley sessions turn mostly about the vertical: excitation ~0.02 with 0.1 s rates
             qb, rec = estimate_body_alignment(t, gyr, q, **ALIGN)
             if qb is None:
-                raise DatasetFormatError(vi_p, "rotation", f"cannot align the phone to the Vicon object: {rec['skipped']}")
+                raise DatasetFormatError(vi_p, "rotation",
+                                         f"cannot align the phone to the Vicon object: {rec['skipped']}")
             ref["body_alignment"] = rec
             q = Q.mul(q, qb)
-        ref["consistency"] = consistency(t, gyr, acc, q)
+        ref["consistency"] = consistency(t, gyr, acc, q, span=ALIGN["span"], max_lag=ALIGN["max_lag"])
         times = imu["Time"]
         meta = {**self.base_meta(name, [imu_p, vi_p]), "reference": ref, "relative_path": e["rel"],
                 "time": (f"rebuilt as k/{FS:g} s: the syn Time column has {len(np.unique(times))} distinct values "

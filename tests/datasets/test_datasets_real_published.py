@@ -45,7 +45,11 @@ def test_oxiod_published_layout_and_conventions(oxiod, oxiod_trials):
         assert tr.fs == 100.0 and tr.ref_frame == "z-up, arbitrary heading" and tr.has_mag
         # −(gravity + user_acc)·g is specific force: 1 g at rest, "up" agrees with the aligned reference
         assert 9.6 < np.median(np.linalg.norm(tr.acc, axis=1)) < 10.0, name
-        assert tr.meta["reference"]["consistency"]["gravity_deg_median"] < 5.0, name
+        c = tr.meta["reference"]["consistency"]
+        assert c["gravity_deg_median"] < 5.0 and c["rate_span_samples"] == 10, name
+        # over 0.1 s the aligned Vicon rate follows the gyroscope (one-sample rates: 0.5-0.7 rad/s apart)
+        assert c["rate_rms_rad_s"] < 0.25 and c["rate_rms_rad_s"] < 0.5 * c["gyro_rms_rad_s"], (name, c)
+        assert not c["misalignment_deg"] > 0.3, (name, c)        # NaN on the trolley: one-axis motion
 
 
 def test_oxiod_vicon_jumps_are_masked(oxiod, oxiod_trials):
