@@ -68,7 +68,9 @@ def info_cmd(name, data_root, trials, no_trials) -> None:
         console.print("  [bold]options:[/] " + ", ".join(f"{k}={v!r}" for k, v in info["options"].items()),
                       highlight=False)
     if not info["present"]:
-        console.print(f"  [yellow]not present locally[/] (expected at {info['path']})", highlight=False)
+        hint = f"; `imubench datasets fetch {info['name']}` downloads it" if info["downloads"] else ""
+        console.print(f"  [yellow]not present locally[/] (expected at {info['path']}){hint}", highlight=False,
+                      soft_wrap=True)
         return
     console.print("  [bold]splits:[/] " + ", ".join(f"{k} ({v})" for k, v in info["splits"].items()), highlight=False)
     if no_trials:
