@@ -18,7 +18,7 @@ from .base import DataNotFoundError, DatasetFormatError
 if TYPE_CHECKING:  # pandas is imported where a table is read
     import pandas as pd
 
-__all__ = ["read_csv_numeric", "read_hdf5_arrays", "read_mat", "as_matrix", "header_key", "CsvColumns",
+__all__ = ["git_blob_sha1", "check_git_blobs", "read_csv_numeric", "read_hdf5_arrays", "read_mat", "as_matrix", "header_key", "CsvColumns",
            "require_file", "sha256_file"]
 
 
@@ -31,13 +31,30 @@ def require_file(path: Path, what: str) -> Path:
     return path
 
 
-def sha256_file(path: str | os.PathLike) -> str:
-    """The sha256 of a file's content, hex (read in 1 MiB chunks)."""
-    h = hashlib.sha256()
+def _hash_file(h: Any, path: str | os.PathLike) -> str:
     with open(path, "rb") as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """The sha256 of a file's content, hex (read in 1 MiB chunks)."""
+    return _hash_file(hashlib.sha256(), path)
+
+
+def git_blob_sha1(path: str | os.PathLike) -> str:
+    """Git's blob id of a file: SHA-1 of ``b"blob <size>\\0"`` followed by its bytes (hex)."""
+    return _hash_file(hashlib.sha1(f"blob {Path(path).stat().st_size}\0".encode()), path)
+
+
+def check_git_blobs(folder: Path, blobs: dict[str, str]) -> list[tuple[str, str, str | None]]:
+    """``[(relative path, expected blob id, found blob id or None when the file is missing)]``."""
+    out = []
+    for rel, want in sorted(blobs.items()):
+        p = Path(folder) / rel
+        out.append((rel, want.lower(), git_blob_sha1(p) if p.is_file() else None))
+    return out
 
 
 def header_key(name: str) -> str:

@@ -170,9 +170,14 @@ def write_sassari(root: Path, stem: str, board: Motion) -> tuple[Path, dict[str,
 
 
 # -- OxIOD -----------------------------------------------------------------------------------------------
-def write_oxiod(root: Path, category: str, folder: str, k: int, m: Motion, b_vicon: np.ndarray) -> tuple[Path, Path]:
+def write_oxiod(root: Path, category: str, folder: str, k: int, m: Motion, b_vicon: np.ndarray,
+                glitches: dict[int, tuple[int, np.ndarray]] | None = None, lag: int = 0) -> tuple[Path, Path]:
     """``root/<category>/<folder>/syn/imu<k>.csv`` and ``vi<k>.csv`` (headerless), Core Motion
-    conventions (G, gravity pointing down), Vicon object rotated by ``b_vicon`` (IMU -> object)."""
+    conventions (G, gravity pointing down), Vicon object rotated by ``b_vicon`` (IMU -> object).
+
+    ``glitches`` {first row: (rows, rotation)}: Vicon rows turned by ``rotation`` (world frame)
+    where the motion does not turn, as in the published files; ``lag``: the Vicon rows are the
+    pose ``lag`` samples later than the IMU row they share (a pairing offset)."""
     syn = root / category / folder / "syn"
     syn.mkdir(parents=True, exist_ok=True)
     down = Q.rotate(Q.conj(m.q), np.array([0.0, 0.0, -9.81])) / G0
@@ -184,7 +189,10 @@ def write_oxiod(root: Path, category: str, folder: str, k: int, m: Motion, b_vic
     for row in imu:
         lines.append("%.2E," % row[0] + ",".join("%.9g" % v for v in row[1:]))
     (syn / f"imu{k}.csv").write_text("\n".join(lines) + "\n")
-    q_obj = Q.mul(m.q, Q.conj(b_vicon))
+    q_true = np.concatenate([m.q[lag:], np.repeat(m.q[-1:], lag, axis=0)]) if lag else m.q
+    q_obj = Q.mul(q_true, Q.conj(b_vicon))
+    for start, (rows, rot) in (glitches or {}).items():
+        q_obj[start:start + rows] = Q.mul(rot, q_obj[start:start + rows])
     pos = np.column_stack([np.sin(m.t), np.cos(m.t), np.full(m.n, 1.2)])
     vi = np.column_stack([time, 12978 + np.arange(m.n), pos, q_obj[:, 1:], q_obj[:, :1]])
     lines = ["%.2E,%d," % (r[0], r[1]) + ",".join("%.9g" % v for v in r[2:]) for r in vi]
@@ -211,26 +219,51 @@ def write_ridi(root: Path, name: str, m: Motion, t0_ns: float = 3.0761134e12, ma
 
 
 # -- RoNIN ------------------------------------------------------------------------------------------------
-def write_ronin(root: Path, group: str, name: str, m: Motion, start_frame: int = 100, t0: float = 1234.5) -> Path:
-    """``root/<group>/<name>/data.hdf5`` + ``info.json`` in the released layout."""
+RONIN_CALIBRATION = {"imu_init_gyro_bias": [0.0123, -0.0071, 0.0042], "imu_acce_bias": [0.05, -0.11, 0.21],
+                     "imu_acce_scale": [1.01, 0.985, 1.02]}
+
+
+def write_ronin(root: Path, group: str, name: str, m: Motion, start_frame: int = 100, t0: float = 1234.5,
+                ekf: bool = True, calibration: dict | None = None) -> Path:
+    """``root/<group>/<name>/data.hdf5`` + ``info.json`` in the released layout (the authors'
+    ``compile_dataset_h5.py``): raw streams the authors' loader calibrates (``gyro_uncalib`` with
+    the initial gyro bias, ``acce`` with bias and scale), ``game_rv`` in its own z-up frame (another
+    heading), ``tango_ori`` of the second device, whose first sample with ``start_calibration``
+    (IMU -> Tango device) gives the IMU's pose in the Tango frame = the truth; ``ekf_ori`` only
+    when ``ekf``."""
+    cal = dict(RONIN_CALIBRATION, **(calibration or {}))
     d = root / group / name
     d.mkdir(parents=True, exist_ok=True)
-    tango = Q.mul(Q.from_heading(0.5), Q.mul(m.q, rotation((0, 1, 0), 40)))   # another device
+    start_cal = rotation((0.2, 1, -0.3), 37.0)                           # IMU device -> Tango device
+    tango = Q.mul(m.q, Q.conj(start_cal))
+    tango[1:] = Q.mul(tango[1:], rotation((0, 1, 0), 5.0))              # the devices move apart after the start
+    game_rv = Q.mul(Q.from_heading(0.7), m.q)
+    gyro_uncalib = m.gyr + np.asarray(cal["imu_init_gyro_bias"])
+    acce = m.acc / np.asarray(cal["imu_acce_scale"]) + np.asarray(cal["imu_acce_bias"])
+    grav = Q.rotate(Q.conj(m.q), np.array([0.0, 0.0, 9.81]))
     with h5py.File(d / "data.hdf5", "w") as f:
         s = f.create_group("synced")
         s["time"] = t0 + m.t
-        s["gyro"] = m.gyr
-        s["gyro_uncalib"] = m.gyr + 0.01
-        s["acce"] = m.acc
+        s["gyro"] = gyro_uncalib - 0.9 * np.asarray(cal["imu_init_gyro_bias"])   # Android's own (drifting) bias estimate
+        s["gyro_uncalib"] = gyro_uncalib
+        s["acce"] = acce
         s["magnet"] = m.mag
-        s["game_rv"] = m.q
-        s["rv"] = m.q
+        s["game_rv"] = game_rv
+        s["rv"] = Q.mul(Q.from_heading(-0.2), m.q)
+        s["grav"] = grav
+        s["linacce"] = m.acc - grav
         p = f.create_group("pose")
         p["tango_pos"] = np.zeros((m.n, 3))
         p["tango_ori"] = tango
-        p["ekf_ori"] = m.q
-    (d / "info.json").write_text(json.dumps({"device": "asus4", "start_frame": start_frame, "imu_init_gyro_bias": [0, 0, 0],
-                                             "imu_acce_bias": [0, 0, 0], "imu_acce_scale": [1, 1, 1]}))
+        if ekf:
+            p["ekf_ori"] = Q.mul(Q.from_heading(-1.1), Q.mul(m.q, rotation((1, 0, 0), 1.0)))
+    info = {"type": "annotated", "length": float(m.t[-1]), "date": "01/02/19", "device": "asus4",
+            "imu_reference_time": 1.5e18, "tango_reference_time": 1.5e18, **cal,
+            "imu_end_gyro_bias": [0.013, -0.007, 0.004], "gyro_integration_error": 12.3, "grv_ori_error": 4.5,
+            "ekf_ori_error": 2.1 if ekf else 400.0, "start_calibration": [float(v) for v in start_cal],
+            "end_calibration": [float(v) for v in start_cal], "imu_time_offset": -0.012,
+            "align_tango_to_body": [1.0, 0.0, 0.0, 0.0], "start_frame": start_frame}
+    (d / "info.json").write_text(json.dumps(info))
     return d / "data.hdf5"
 
 
@@ -257,10 +290,15 @@ def write_imu0(seq: Path, m: Motion) -> Path:
     return path
 
 
-def write_euroc_gt(seq: Path, m: Motion) -> Path:
+def write_euroc_gt(seq: Path, m: Motion, b_w: np.ndarray | None = None, b_a: np.ndarray | None = None) -> Path:
+    """``state_groundtruth_estimate0/data.csv``: pose of the IMU, zero velocity, and the biases
+    ``b_w`` (rad/s), ``b_a`` (m/s²) per row (N, 3) that the ground truth estimates (default 0)."""
     path = seq / "mav0" / "state_groundtruth_estimate0" / "data.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
-    rows = [f"{ns}," + ",".join("%.17g" % v for v in np.r_[np.zeros(3), q, np.zeros(9)]) for ns, q in zip(_ns(m.t), m.q)]
+    b_w = np.zeros((m.n, 3)) if b_w is None else np.broadcast_to(b_w, (m.n, 3))
+    b_a = np.zeros((m.n, 3)) if b_a is None else np.broadcast_to(b_a, (m.n, 3))
+    rows = [f"{ns}," + ",".join("%.17g" % v for v in np.r_[np.zeros(3), q, np.zeros(3), bw, ba])
+            for ns, q, bw, ba in zip(_ns(m.t), m.q, b_w, b_a)]
     path.write_text(EUROC_GT_HEADER + "\n" + "\n".join(rows) + "\n")
     return path
 

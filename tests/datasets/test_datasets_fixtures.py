@@ -1,6 +1,8 @@
 """Each adapter on fixture files written in its dataset's published layout from synthetic motion:
 the recovered trial must match the synthetic truth (time, units, frames, quaternion order)."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -114,6 +116,40 @@ def test_sassari_fixture_aligns_every_unit(tmp_path, m100):
     assert ds.trial_number("medium_v4_SH1") == 3                  # only one file: medium is first
 
 
+def test_sassari_rotation_windows_as_segments(tmp_path, m100):
+    _, units = L.write_sassari(tmp_path / "sassari", "slow_v4", m100)
+    n = m100.n
+    full = get_dataset("sassari", tmp_path).load_trial("slow_v4_XS1")
+    seg = full.meta["segments"]
+    assert list(seg) == ["indz", "indx", "indy", "indarb"]
+    assert seg["indz"] == {"window": "first single-axis rotation", "start": 0, "stop": n // 4, "t_start_s": 0.0,
+                           "t_stop_s": n // 4 / 100.0, "samples_listed": 2}
+    assert seg["indarb"]["window"] == "3D rotation" and seg["indarb"]["stop"] == n
+    ds = get_dataset("sassari", tmp_path).with_options(segments=True)
+    names = ds.trial_names()
+    assert len(names) == 6 * 5 and names[:5] == ["slow_v4_AP1", "slow_v4_AP1_indarb", "slow_v4_AP1_indx",
+                                                 "slow_v4_AP1_indy", "slow_v4_AP1_indz"]
+    tr = ds.load_trial("slow_v4_XS1_indx")
+    inside = np.zeros(n, bool)
+    inside[n // 4 - 1:n // 2] = True                                   # MATLAB rows n/4 .. n/2
+    assert np.array_equal(tr.eval_mask, inside & full.eval_mask) and tr.tags[-2:] == ("segment", "indx")
+    assert np.array_equal(tr.quat_ref, full.quat_ref, equal_nan=True) and np.array_equal(tr.gyr, full.gyr)
+    assert ds.trial_number("slow_v4_XS1_indx") == ds.trial_number("slow_v4_XS1") == 5
+    assert set(ds.splits()["train"]) >= {"slow_v4_XS1", "slow_v4_XS1_indx"}
+
+
+def test_sassari_window_that_is_not_sample_indices_is_an_error_naming_it(tmp_path, m100):
+    import scipy.io
+    path, _ = L.write_sassari(tmp_path / "sassari", "fast_v4", m100)
+    mat = scipy.io.loadmat(path)
+    mat["indy"] = np.array([[0.5, 12.25]])                             # seconds, not indices
+    scipy.io.savemat(path, {k: v for k, v in mat.items() if not k.startswith("__")})
+    ds = get_dataset("sassari", tmp_path).with_options(segments=True)
+    assert "not sample indices" in ds.load_trial("fast_v4_AP1").meta["segments"]["indy"]["error"]
+    with pytest.raises(ValueError, match=r"fast_v4\.mat: field 'indy': not sample indices 1\.\.2500"):
+        ds.load_trial("fast_v4_AP1_indy")
+
+
 # -- OxIOD ------------------------------------------------------------------------------------------------------
 def test_oxiod_fixture_units_quaternion_order_and_alignment(tmp_path, m100):
     b = L.rotation((0.05, 0.02, 1.0), 178.0)                      # Vicon object ~180° from the phone
@@ -128,6 +164,29 @@ def test_oxiod_fixture_units_quaternion_order_and_alignment(tmp_path, m100):
     assert np.nanmax(angle_deg(tr.quat_ref, m100.q)) < 0.05
     assert abs(tr.meta["reference"]["body_alignment"]["angle_deg"] - 178.0) < 0.05
     assert "1 distinct values" in tr.meta["time"]
+
+
+def test_oxiod_fixture_vicon_jumps_are_masked_and_the_pairing_lag_is_found(tmp_path, m100):
+    b = L.rotation((0.02, 0.03, 1.0), -172.0)
+    glitches = {800: (1, L.rotation((1, 0, 0), 179.0)), 1200: (4, L.rotation((0, 1, 0), 40.0)),
+                1800: (1, L.rotation((0, 0, 1), 8.0))}
+    L.write_oxiod(tmp_path / "oxiod", "handheld", "data1", 2, m100, b, glitches=glitches, lag=3)
+    ds = get_dataset("oxiod", tmp_path)
+    tr = ds.load_trial("handheld_data1_imu2")
+    out = tr.meta["reference"]["outliers"]
+    assert out["outlier_samples"] == 6 and out["jumps"] == 3 and out["unresolved_jumps"] == 0
+    assert 175.0 < out["largest_jump_deg"] < 180.0
+    bad = np.zeros(tr.n, bool)
+    bad[[800, 1200, 1201, 1202, 1203, 1800]] = True
+    assert np.array_equal(~np.isfinite(tr.quat_ref[:, 0]), bad) and not tr.eval_mask[bad].any()
+    rec = tr.meta["reference"]["body_alignment"]
+    # the Vicon rows lead by 3 samples; the synthetic gyro sample is the rate half a sample earlier
+    assert rec["lag_samples"] in (-3, -4) and rec["time_offset_s"] == pytest.approx(0.035, abs=1e-3)
+    assert abs(rec["angle_deg"] - 172.0) < 0.1 and rec["span"] == 10 and rec["loss"] == "huber"
+    truth = np.concatenate([m100.q[3:], np.repeat(m100.q[-1:], 3, axis=0)])       # the Vicon rows' pose
+    assert np.nanmax(angle_deg(tr.quat_ref, truth)) < 0.1
+    kept = ds.with_options(mask_outliers=False).load_trial("handheld_data1_imu2")
+    assert "outliers" not in kept.meta["reference"] and angle_deg(kept.quat_ref[800:801], truth[800:801])[0] > 170
 
 
 # -- RIDI --------------------------------------------------------------------------------------------------------
@@ -153,11 +212,51 @@ def test_ronin_fixture_marks_reference_as_not_independent(tmp_path):
     ds = get_dataset("ronin", tmp_path)
     assert ds.trial_names() == ["a000_1", "a043_2"]
     tr = ds.load_trial("a043_2")
-    assert np.allclose(tr.t, m.t) and np.allclose(tr.gyr, m.gyr) and np.allclose(tr.acc, m.acc)
-    assert np.nanmax(angle_deg(tr.quat_ref, m.q)) < 1e-5
-    assert not tr.eval_mask[:150].any() and tr.eval_mask[150:].all()
+    assert np.allclose(tr.t, m.t) and np.allclose(tr.mag, m.mag)
+    assert not tr.eval_mask[:150].any() and tr.eval_mask[150:].all() and tr.meta["start_frame"] == 150
     assert "reference_not_independent" in tr.tags and tr.meta["reference"]["independent"] is False
     assert "second device" in tr.meta["reference"]["note"] and tr.meta["device"] == "asus4"
+
+
+def test_ronin_calibrated_as_the_authors_loader(tmp_path):
+    """gyro_uncalib − imu_init_gyro_bias, imu_acce_scale·(acce − imu_acce_bias), game_rv rotated
+    into the Tango frame through tango_ori[0] and start_calibration."""
+    m = L.motion(200.0, 10.0, seed=7)
+    L.write_ronin(tmp_path / "ronin", "seen_subjects_test_set", "a001_3", m)
+    ds = get_dataset("ronin", tmp_path)
+    tr = ds.load_trial("a001_3")
+    assert np.allclose(tr.gyr, m.gyr, atol=1e-12) and np.allclose(tr.acc, m.acc, atol=1e-12)
+    assert np.nanmax(angle_deg(tr.quat_ref, m.q)) < 1e-5                       # the Tango frame = the truth's
+    ref = tr.meta["reference"]
+    assert ref["source"].startswith("synced/game_rv") and ref["frame_rotation_tilt_deg"] < 1e-6
+    assert ref["ori_errors"] == {"grv_ori_error": 4.5, "ekf_ori_error": 2.1, "gyro_integration_error": 12.3}
+    assert tr.meta["calibration"]["imu_acce_scale"] == L.RONIN_CALIBRATION["imu_acce_scale"]
+    assert ref["consistency"]["rate_rms_rad_s"] < 0.02 and ref["consistency"]["gravity_deg_median"] < 0.01
+    ekf = ds.with_options(reference="ekf_ori").load_trial("a001_3")
+    assert ekf.meta["reference"]["source"].startswith("pose/ekf_ori")
+    err = angle_deg(ekf.quat_ref, m.q)          # the fixture's ekf_ori is 1° off in the body frame; the
+    assert err[0] < 1e-6 and 0.5 < err.max() < 2.0  # authors' rotation pins its first sample onto the Tango pose
+    with pytest.raises(ValueError, match=r"option reference = 'tango'"):
+        ds.with_options(reference="tango")
+
+
+def test_ronin_sequence_without_ekf_ori_loads_and_missing_calibration_is_named(tmp_path):
+    m = L.motion(200.0, 6.0, seed=9)
+    L.write_ronin(tmp_path / "ronin", "train_dataset_2", "a012_1", m, ekf=False)
+    ds = get_dataset("ronin", tmp_path)
+    tr = ds.load_trial("a012_1")
+    assert np.nanmax(angle_deg(tr.quat_ref, m.q)) < 1e-5 and tr.meta["reference"]["ori_errors"]["ekf_ori_error"] == 400.0
+    with pytest.raises(ValueError, match=r"a012_1/data\.hdf5: field 'pose/ekf_ori': key missing"):
+        ds.with_options(reference="ekf_ori").load_trial("a012_1")
+    info = tmp_path / "ronin" / "train_dataset_2" / "a012_1" / "info.json"
+    data = json.loads(info.read_text())
+    del data["imu_acce_scale"]
+    info.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match=r"info\.json: field 'imu_acce_scale': missing \(the authors' loader calibrates"):
+        ds.load_trial("a012_1")
+    info.unlink()
+    with pytest.raises(FileNotFoundError, match=r"info\.json \(it holds the calibration\): file not found"):
+        ds.load_trial("a012_1")
 
 
 # -- EuRoC and TUM-VI -----------------------------------------------------------------------------------------------
@@ -179,6 +278,31 @@ def test_euroc_fixture_resamples_ground_truth_onto_imu_time(tmp_path):
     assert tr.tags == ("room1", "medium") and tr.meta["reference"]["rate_hz"] == pytest.approx(200.0)
 
 
+def test_euroc_fixture_ground_truth_biases_recorded_and_optionally_subtracted(tmp_path):
+    m = L.motion(200.0, 12.0, seed=8)
+    b_w = np.array([-0.002, 0.021, 0.077]) + 0.004 * np.sin(0.3 * m.t)[:, None]     # rad/s, drifting (ADIS-like)
+    b_a = np.array([-0.013, 0.103, 0.093])                                          # m/s²
+    seq = tmp_path / "euroc" / "V2_01_easy"
+    L.write_imu0(seq, L.Motion(m.t, m.q, m.gyr + b_w, m.acc + b_a, m.mag))
+    gt = slice(200, None)                                                           # GT starts 1 s late
+    L.write_euroc_gt(seq, m.take(gt), b_w=b_w[gt], b_a=b_a)
+    ds = get_dataset("euroc", tmp_path)
+    raw = ds.load_trial("V2_01_easy")
+    assert np.allclose(raw.gyr, m.gyr + b_w) and raw.meta["bias_subtracted"] is False
+    bias = raw.meta["reference"]["imu_bias"]
+    assert np.allclose(bias["b_w_RS_S_mean_rad_s"], b_w[gt].mean(axis=0), atol=1e-6)
+    assert np.allclose(bias["b_a_RS_S_min_m_s2"], b_a) and np.allclose(bias["b_a_RS_S_max_m_s2"], b_a)
+    # the diagnostic sees through the bias: raw, it looks like a misalignment
+    c_raw, c = raw.meta["reference"]["consistency_raw"], raw.meta["reference"]["consistency"]
+    assert c_raw["misalignment_deg"] > 0.1 > 0.001 > c["misalignment_deg"]
+    assert c_raw["rate_rms_rad_s"] > 0.07 > 0.02 > c["rate_rms_rad_s"] and c["gravity_deg_median"] < 0.01 < 0.3 < c_raw["gravity_deg_median"]
+    sub = ds.with_options(subtract_bias=True).load_trial("V2_01_easy")
+    assert sub.meta["bias_subtracted"] is True
+    assert np.allclose(sub.gyr[200:], m.gyr[200:], atol=1e-9) and np.allclose(sub.acc, m.acc, atol=1e-9)
+    assert np.allclose(sub.gyr[:200], m.gyr[:200] + b_w[:200] - b_w[200], atol=1e-9)   # held before the GT starts
+    assert np.array_equal(sub.quat_ref, raw.quat_ref, equal_nan=True)
+
+
 def test_tumvi_fixture_mocap_gap_becomes_nan(tmp_path):
     m = L.motion(600.0, 12.0, seed=9)
     imu, mocap = m.take(slice(0, None, 3)), m.take(slice(0, None, 5))  # 200 Hz IMU, 120 Hz mocap
@@ -195,6 +319,9 @@ def test_tumvi_fixture_mocap_gap_becomes_nan(tmp_path):
     assert valid[(tr.t > 6.6) & (tr.t <= mocap.t[-1])].all() and not valid[tr.t > mocap.t[-1]].any()
     assert np.nanmax(angle_deg(tr.quat_ref, imu.q)) < 0.05
     assert 0.95 < tr.meta["reference"]["coverage"] < 0.97 and tr.ref_frame == "z-up, arbitrary heading"
+    # the authors' calibration: T_imu_marker = identity, no mocap time offset: read as is
+    assert "T_imu_marker = identity" in tr.meta["reference"]["source"] and "body_alignment" not in tr.meta["reference"]
+    assert "imu_bias" not in tr.meta["reference"] and "bias_subtracted" not in tr.meta
 
 
 def test_every_catalogued_dataset_has_train_and_test_splits():
