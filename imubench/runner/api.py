@@ -92,7 +92,7 @@ def _fingerprints(jobs: list[Job]) -> dict[str, str]:
         if ref.transforms:
             import inspect
 
-            from ..sweep import transforms as tmod
+            from .. import transforms as tmod
             src = inspect.getsource(tmod)
             base = hashlib.sha256(f"{base}|{ref.transforms}|{src}".encode()).hexdigest()
         out[ref.key] = base

@@ -49,7 +49,7 @@ def load_trial(ref: TrialRef) -> Trial:
         _TRIALS.move_to_end(key)
         return _TRIALS[key]
     if ref.transforms:
-        from ..sweep.transforms import apply_transforms
+        from ..transforms import apply_transforms
         trial = apply_transforms(load_trial(TrialRef(ref.dataset, ref.name, ref.data_root)), ref.transforms)
     else:
         trial = get_dataset(ref.dataset, ref.data_root).load_trial(ref.name)

@@ -126,7 +126,7 @@ def plan_jobs(estimators: list[str | EstimatorSpec], datasets: list[str], trials
 
     Ordered trial-major, so a worker that runs one trial's jobs loads it once. Unknown names
     raise :class:`~imubench.core.names.UnknownNameError` before anything runs. ``transforms``:
-    a list of transform chains (see :mod:`imubench.sweep.transforms`); every trial is run once
+    a list of transform chains (see :mod:`imubench.transforms`); every trial is run once
     per chain (``()`` = the recording as it is).
     """
     params = {canonical_name(k): v for k, v in (params or {}).items()}
@@ -150,7 +150,7 @@ def plan_jobs(estimators: list[str | EstimatorSpec], datasets: list[str], trials
     unique = [r for r in refs if not (r.key in seen or seen.add(r.key))]
     chains = [tuple(c) for c in transforms] if transforms else [()]
     if any(chains):
-        from ..sweep.transforms import parse_transform
+        from ..transforms import parse_transform
         for chain in chains:
             for spec in chain:
                 parse_transform(spec)  # fail on a bad spec before anything runs

@@ -15,7 +15,7 @@ from scipy import stats
 from ..core.metrics import METRICS
 from ..runner.api import run
 from ..runner.store import atomic_write_text
-from .transforms import parse_transform
+from ..transforms import parse_transform
 
 __all__ = ["parse_vary", "sweep", "summarise", "SweepResult", "plot_sweep"]
 

@@ -3,9 +3,11 @@ import json
 
 import numpy as np
 import pandas as pd
+import pytest
 from click.testing import CliRunner
 
 from imubench.cli import main
+from imubench.sweep import parse_vary
 
 TRIALS = "slow_rotation_100hz,combined_100hz,rotation_with_breaks_100hz"
 
@@ -59,3 +61,10 @@ def test_sweep_in_report_tables_and_html(tmp_path):
     assert 'id="sweep"' in page and "rate=50" in page and "data:image/png;base64," in page
     mean = res.summary.loc[(res.summary.estimator == "gyro") & (res.summary.vary == "rate=50"), "mean"].iloc[0]
     assert f"{mean:.2f} [" in page
+
+
+def test_parse_vary_applies_the_trailing_unit():
+    name, specs = parse_vary("gyro_bias=0,0.5,1deg/s")
+    assert name == "gyro_bias" and specs == ["gyro_bias=0deg/s", "gyro_bias=0.5deg/s", "gyro_bias=1deg/s"]
+    with pytest.raises(ValueError):
+        parse_vary("rate=fast")

@@ -5,7 +5,7 @@ import pytest
 from imubench.core import quat as Q
 from imubench.core.metrics import error_angles
 from imubench.datasets.synthetic import SEED, SPECS, generate_trial
-from imubench.sweep import TransformError, apply_transforms, parse_transform, parse_vary
+from imubench.transforms import TransformError, apply_transforms, parse_transform
 
 
 def clean(i=2):  # slow_rotation_100hz, noise-free
@@ -71,13 +71,6 @@ def test_transforms_compose():
 def test_bad_specs(spec, match):
     with pytest.raises(TransformError, match=match):
         parse_transform(spec)
-
-
-def test_parse_vary_applies_the_trailing_unit():
-    name, specs = parse_vary("gyro_bias=0,0.5,1deg/s")
-    assert name == "gyro_bias" and specs == ["gyro_bias=0deg/s", "gyro_bias=0.5deg/s", "gyro_bias=1deg/s"]
-    with pytest.raises(ValueError):
-        parse_vary("rate=fast")
 
 
 def test_copy_is_a_no_op():

@@ -28,8 +28,8 @@ from fractions import Fraction
 import numpy as np
 from scipy.signal import resample_poly
 
-from ..core import quat as Q
-from ..core.trial import Trial
+from .core import quat as Q
+from .core.trial import Trial
 
 __all__ = ["parse_transform", "apply_transforms", "TRANSFORMS", "TransformError", "resample"]
 
