@@ -12,8 +12,11 @@ import numpy as np
 __all__ = [
     "mul", "conj", "inv", "normalize", "rotate", "from_matrix", "to_matrix",
     "from_axis_angle", "to_axis_angle", "exp_rotvec", "integrate_gyro", "heading",
-    "from_heading", "remove_heading", "from_two_vectors", "slerp", "identity", "scan_mul",
+    "from_heading", "remove_heading", "from_two_vectors", "tilt_from_acc", "slerp", "identity", "scan_mul",
 ]
+
+#: earth frame up axis (z up)
+UP = np.array([0.0, 0.0, 1.0])
 
 
 def identity(n: int | None = None) -> np.ndarray:
@@ -187,6 +190,12 @@ def from_two_vectors(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         ortho = np.where(small[..., None], np.cross(a, np.array([0.0, 1.0, 0.0])), ortho)
         q = np.where(anti[..., None], np.concatenate([np.zeros_like(d), ortho], axis=-1), q)
     return normalize(q)
+
+
+def tilt_from_acc(acc: np.ndarray) -> np.ndarray:
+    """Sensor -> earth quaternions (..., 4) that turn the measured specific force (m/s², sensor
+    frame) onto earth's up axis; the heading is that of the shortest arc (arbitrary)."""
+    return from_two_vectors(acc, np.broadcast_to(UP, np.shape(acc)))
 
 
 def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:

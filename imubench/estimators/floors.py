@@ -4,16 +4,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..core import quat as Q
+from ..core.quat import UP, tilt_from_acc
 from ..core.trial import Sensors
 from .base import Estimator, EstimatorTags, register_estimator
-
-UP = np.array([0.0, 0.0, 1.0])
-
-
-def tilt_from_acc(acc: np.ndarray) -> np.ndarray:
-    """Sensor -> earth quaternions (..., 4) that turn the measured specific force (m/s², sensor
-    frame) onto earth's up axis; the heading is that of the shortest arc (arbitrary)."""
-    return Q.from_two_vectors(acc, np.broadcast_to(UP, np.shape(acc)))
 
 
 @register_estimator("gyro")

@@ -95,6 +95,15 @@ def test_from_two_vectors_including_antiparallel():
     assert np.allclose(Q.rotate(q, a / np.linalg.norm(a, axis=1, keepdims=True)), b, atol=1e-12)
 
 
+def test_tilt_from_acc_turns_the_specific_force_onto_up():
+    rng = np.random.default_rng(5)
+    acc = rng.normal(size=(50, 3)) * 9.8
+    q = Q.tilt_from_acc(acc)
+    up = Q.rotate(q, acc / np.linalg.norm(acc, axis=1, keepdims=True))
+    assert np.allclose(up, Q.UP, atol=1e-12)
+    assert np.allclose(Q.tilt_from_acc(acc[0]), q[0])  # one sample broadcasts like many
+
+
 def test_slerp_matches_scipy():
     from scipy.spatial.transform import Slerp
     rng = np.random.default_rng(3)

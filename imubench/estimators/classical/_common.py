@@ -26,9 +26,9 @@ import numba
 import numpy as np
 
 from ...core import quat as Q
+from ...core.quat import tilt_from_acc
 from ...core.trial import Sensors
 from ..base import Estimator
-from ..floors import tilt_from_acc
 
 __all__ = ["CompiledFilter", "sample_periods", "initial_attitude", "quat_from_acc_mag", "check_q0", "as_bool",
            "exp_half_step"]
