@@ -8,7 +8,7 @@ import click
 
 from ..report.baseline import (DEFAULT_ABS_TOLERANCE, DEFAULT_TOLERANCE, check_run, make_baseline, read_baseline,
                                render_check, write_baseline)
-from ..runner.store import read_run
+from ..runner.rundir import read_run
 from .common import EXIT_CHECK_FAILED, user_errors
 
 

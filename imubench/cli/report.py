@@ -7,7 +7,7 @@ import click
 
 from ..core.metrics import METRICS
 from ..report import BY, FORMATS, build_tables, render, rich_tables, write_boxplots
-from ..runner.store import read_metrics
+from ..runner.rundir import METRICS_CSV, read_metrics
 from .common import console, csv_list, user_errors
 
 EXTENSIONS = {".md": "markdown", ".markdown": "markdown", ".tex": "latex", ".csv": "csv", ".json": "json",
@@ -15,7 +15,7 @@ EXTENSIONS = {".md": "markdown", ".markdown": "markdown", ".tex": "latex", ".csv
 
 
 def latest_run(results_dir: Path) -> Path:
-    runs = sorted((p for p in results_dir.glob("*/metrics.csv")), key=lambda p: p.stat().st_mtime)
+    runs = sorted((p for p in results_dir.glob(f"*/{METRICS_CSV}")), key=lambda p: p.stat().st_mtime)
     if not runs:
         raise FileNotFoundError(f"no finished runs under {results_dir}/ (run `imubench run` first)")
     return runs[-1].parent

@@ -8,7 +8,8 @@ from pathlib import Path
 import click
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from ..report.tables import build_tables, rich_tables
+from ..report.render import rich_tables
+from ..report.tables import build_tables
 from ..runner.api import load_params_file, run
 from ..runner.executors import EXECUTORS
 from ..runner.plan import parse_set_options

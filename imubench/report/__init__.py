@@ -4,7 +4,8 @@ regression baselines, figures and a self-contained HTML report.
 Figures are imported lazily (``imubench.report.boxplot`` loads matplotlib on first use), so
 table-only users — and ``imubench run`` until it plots — do not pay for matplotlib.
 """
-from .tables import BY, FORMATS, ErrorTable, build_tables, render, rich_tables, trial_groups
+from .render import FORMATS, render, rich_tables
+from .tables import BY, ErrorTable, build_tables, trial_groups
 
 _PLOTS = ("boxplot", "colour_map", "estimator_colour", "timeseries_plot", "write_boxplots")
 

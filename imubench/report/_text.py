@@ -6,7 +6,7 @@ import io
 
 from tabulate import tabulate
 
-from .tables import latex_escape
+from .render import latex_escape
 
 TEXT_FORMATS = ("terminal", "markdown", "github", "latex", "csv")
 

@@ -25,8 +25,9 @@ import numpy as np
 import pandas as pd
 
 from ..core.metrics import METRICS
+from ..runner.rundir import cell_status
+from ..runner.store import atomic_write_text
 from ._text import emit_table
-from .tables import _cell_status
 
 __all__ = ["make_baseline", "check_run", "read_baseline", "write_baseline", "render_check", "CheckResult",
            "BASELINE_VERSION", "DEFAULT_TOLERANCE", "DEFAULT_ABS_TOLERANCE"]
@@ -63,7 +64,7 @@ def make_baseline(df: pd.DataFrame, manifest: dict | None = None, metrics: list[
             continue
         if r["status"] != "ok":
             continue
-        vals = {m: round(float(r[m]), 6) for m in metrics if _cell_status(r, m) == "ok"}
+        vals = {m: round(float(r[m]), 6) for m in metrics if cell_status(r, m) == "ok"}
         if not vals:
             continue
         cells.setdefault(r["dataset"], {}).setdefault(r["trial"], {})[label] = vals
@@ -122,7 +123,7 @@ def read_baseline(path: str | Path) -> dict:
 
 
 def write_baseline(path: str | Path, baseline: dict) -> None:
-    from ..runner.store import atomic_write_text
+    """Write the baseline JSON (one-space indent, a trailing newline) atomically, world-readable."""
     atomic_write_text(Path(path), json.dumps(baseline, indent=1, ensure_ascii=False) + "\n")
     Path(path).chmod(0o644)
 
@@ -205,7 +206,7 @@ def check_run(df: pd.DataFrame, baseline: dict, tolerance: float | None = None, 
                 for m, base in vals.items():
                     if m not in metrics:
                         continue
-                    value = float(r[m]) if _cell_status(r, m) == "ok" else np.nan
+                    value = float(r[m]) if cell_status(r, m) == "ok" else np.nan
                     if not np.isfinite(value):
                         add("missing", ds, trial, est, m, base, detail="no value in this run (n/a)")
                         continue
@@ -216,7 +217,7 @@ def check_run(df: pd.DataFrame, baseline: dict, tolerance: float | None = None, 
                     elif base - value > limit:
                         add("improvement", ds, trial, est, m, base, value)
                 for m in metrics:
-                    if m not in vals and _cell_status(r, m) == "ok":
+                    if m not in vals and cell_status(r, m) == "ok":
                         add("new", ds, trial, est, m, value=float(r[m]), detail="metric not in the baseline")
     # cells of the run that the baseline lacks, collapsed per (dataset, estimator)
     extra: dict[tuple[str, str], int] = {}

@@ -17,7 +17,7 @@ from scipy import stats as sps
 
 from ._text import emit_table
 from .stats import holm, rank_biserial
-from .tables import _text, build_tables
+from .tables import build_tables, format_cell
 
 __all__ = ["Comparison", "compare_runs", "render_comparison"]
 
@@ -130,7 +130,7 @@ def compare_runs(df_a: pd.DataFrame, df_b: pd.DataFrame, metric: str = "inclinat
 def _cell(c: Comparison, i: int, j: int) -> str:
     if c.paired[i, j]:
         return f"{c.a[i, j]:.2f} → {c.b[i, j]:.2f} ({c.b[i, j] - c.a[i, j]:+.2f})"
-    return f"{_text(c.status_a[i, j], c.a[i, j], False)} → {_text(c.status_b[i, j], c.b[i, j], False)}"
+    return f"{format_cell(c.status_a[i, j], c.a[i, j], False)} → {format_cell(c.status_b[i, j], c.b[i, j], False)}"
 
 
 def _p(v: float) -> str:

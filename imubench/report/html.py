@@ -19,9 +19,12 @@ import pandas as pd
 
 from .. import __version__
 from ..core.metrics import METRICS
+from ..runner.rundir import SWEEP_JSON, read_bool, read_run
+from ..runner.store import atomic_write_text
 from .plots import boxplot, colour_map
 from .stats import STATS_NOTE, SEED, paired_rows, paired_tests, summary, summary_rows
-from .tables import ErrorTable, _bool, _marked_rows, build_tables
+from .render import marked_rows
+from .tables import ErrorTable, build_tables
 
 __all__ = ["build_html", "write_html"]
 
@@ -56,7 +59,7 @@ def _data_uri(png: bytes) -> str:
 
 def _table_html(t: ErrorTable) -> str:
     keys = t.tuning_keys()
-    body, foot = _marked_rows(t, "html")
+    body, foot = marked_rows(t, "html")
     out = [f'<table class="errors" data-dataset="{_e(t.dataset)}" data-metric="{_e(t.metric)}">',
            f"<caption>{_e(t.caption)}</caption>", "<thead><tr><th>" + _e(t.row_header) + "</th>"
            + "".join(f"<th>{_e(c)}</th>" for c in t.columns) + "</tr>",
@@ -124,9 +127,9 @@ def _estimator_section(df: pd.DataFrame, manifest: dict) -> str:
             except (TypeError, ValueError):
                 params = {}
         la = int(r.get("lookahead_samples") or 0)
-        rows.append([label, str(r.get("family", "?")), "9D" if _bool(r.get("uses_mag")) else "6D",
-                     "yes" if _bool(r.get("estimates_heading")) else "no (n/a for heading metrics)",
-                     "yes" if _bool(r.get("causal", True)) else "no", f"{la} samples",
+        rows.append([label, str(r.get("family", "?")), "9D" if read_bool(r.get("uses_mag")) else "6D",
+                     "yes" if read_bool(r.get("estimates_heading")) else "no (n/a for heading metrics)",
+                     "yes" if read_bool(r.get("causal", True)) else "no", f"{la} samples",
                      str(r.get("tuning", "")), ", ".join(f"{k}={v}" for k, v in params.items()) or "–",
                      str(m.get("checkpoint") or "–")])
     return _plain_table(head, rows, "estimators")
@@ -134,7 +137,7 @@ def _estimator_section(df: pd.DataFrame, manifest: dict) -> str:
 
 def _notes_section(df: pd.DataFrame) -> str:
     out = []
-    seen = df[df["seen_in_training"].map(_bool)] if "seen_in_training" in df else df.iloc[0:0]
+    seen = df[df["seen_in_training"].map(read_bool)] if "seen_in_training" in df else df.iloc[0:0]
     if len(seen):
         per = seen.groupby(["estimator", "dataset"])["trial"].apply(list)
         items = "".join(f"<li><b>{_e(e)}</b> on {_e(d)}: {len(ts)} trial(s) seen in training or validation "
@@ -156,7 +159,7 @@ def _notes_section(df: pd.DataFrame) -> str:
     out.append('<div class="callout latency"><b>Latency.</b> ' + (
         f"<ul>{''.join(lat)}</ul>" if lat else "Every estimator of this run is causal (no look-ahead).") + "</div>")
     six = [e for e in dict.fromkeys(df["estimator"])
-           if not _bool(df[df["estimator"] == e]["estimates_heading"].iloc[0])] if "estimates_heading" in df else []
+           if not read_bool(df[df["estimator"] == e]["estimates_heading"].iloc[0])] if "estimates_heading" in df else []
     if six:
         out.append('<div class="callout heading"><b>Heading.</b> ' + _e(", ".join(six))
                    + " cannot observe heading (6D or yaw-free): their total and heading errors are n/a; compare "
@@ -175,8 +178,6 @@ def _failures(df: pd.DataFrame) -> str:
 def build_html(run_dir: str | Path, metric: str = "inclination", by: str = "trial",
                extra_metrics: tuple[str, ...] = ()) -> str:
     """The report's HTML text for a run directory (tables for ``metric`` and ``extra_metrics``)."""
-    from ..runner.store import read_run
-
     run_dir = Path(run_dir)
     df, manifest = read_run(run_dir)
     metrics = [metric] + [m for m in extra_metrics if m != metric]
@@ -224,7 +225,7 @@ def _sweep_section(run_dir: Path) -> list[str]:
     run is an ``imubench sweep``."""
     import json
 
-    path = run_dir / "sweep.json"
+    path = run_dir / SWEEP_JSON
     if not path.is_file():
         return []
     sw = json.loads(path.read_text())
@@ -255,7 +256,6 @@ def _sweep_section(run_dir: Path) -> list[str]:
 
 def write_html(run_dir: str | Path, path: str | Path, **kwargs) -> Path:
     """Write :func:`build_html` to ``path``."""
-    from ..runner.store import atomic_write_text
     path = Path(path)
     atomic_write_text(path, build_html(run_dir, **kwargs))
     path.chmod(0o644)

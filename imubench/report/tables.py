@@ -1,6 +1,6 @@
 """Error tables shaped like the paper's Tables 4–9: rows = trials (or groups or tags of trials),
-columns = estimators, a final Average row; rendered for the terminal (rich), markdown, GitHub
-markdown, LaTeX (booktabs ``table*``), CSV and JSON.
+columns = estimators, a final Average row; built here from a run's metrics frame and
+rendered by :mod:`imubench.report.render` (terminal, markdown, GitHub markdown, LaTeX, CSV, JSON).
 
 Honesty rules applied to every cell:
 
@@ -20,54 +20,23 @@ row of its tags). Group and tag rows are the mean of their trials' RMSE, like th
 """
 from __future__ import annotations
 
-import io
-import json
 import math
-import unicodedata
 from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-from tabulate import tabulate
 
 from ..core.metrics import METRICS
+from ..runner.rundir import cell_status, read_bool, tag_list
 
-__all__ = ["ErrorTable", "build_tables", "render", "rich_tables", "to_json", "trial_groups", "latex_escape",
-           "FORMATS", "BY", "DAGGER"]
+__all__ = ["ErrorTable", "build_tables", "trial_groups", "format_number", "format_cell", "BY", "DAGGER", "DIGITS"]
 
-FORMATS = ("terminal", "markdown", "github", "latex", "csv", "json")
 BY = ("trial", "group", "tag")
 DAGGER = "†"
 DIGITS = 2
 
 
 # -- cells --------------------------------------------------------------------------------------
-def _tag_list(value) -> list[str]:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return []
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [str(v) for v in value if str(v)]
-    return [t.strip() for t in str(value).split(",") if t.strip()]
-
-
-def _cell_status(r: pd.Series, metric: str) -> str:
-    if r["status"] != "ok":
-        return "failed"
-    if METRICS[metric].needs_heading and not (_bool(r.get("estimates_heading", False))
-                                              and _bool(r.get("heading_valid", True))):
-        return "na"
-    v = r.get(metric)
-    return "ok" if v is not None and np.isfinite(float(v)) else "na"
-
-
-def _bool(v) -> bool:
-    if isinstance(v, str):
-        return v.strip().lower() in ("true", "1", "yes")
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return False
-    return bool(v)
-
-
 def _plain(v):
     return v.item() if hasattr(v, "item") else v
 
@@ -142,7 +111,7 @@ class ErrorTable:
         """Look-ahead of a column: samples, and seconds when the dataset has one rate."""
         info = self.column_info.get(col, {})
         la = int(info.get("lookahead_samples") or 0)
-        causal = _bool(info.get("causal", True))
+        causal = read_bool(info.get("causal", True))
         if la == 0:
             return "0 (causal)" if causal else "0"
         fs = info.get("fs_values") or []
@@ -167,7 +136,7 @@ class ErrorTable:
         return base
 
     def cell_text(self, i: int, j: int, digits: int = DIGITS) -> str:
-        return _text(self.status[i, j], self.values[i, j], self.seen[i, j], digits)
+        return format_cell(self.status[i, j], self.values[i, j], self.seen[i, j], digits)
 
     # -- numbers ------------------------------------------------------------------------------
     def averages(self, exclude_seen: bool = False) -> np.ndarray:
@@ -206,7 +175,7 @@ class ErrorTable:
     def average_text(self, label: str, avg: np.ndarray) -> list[str]:
         """Footer cells as text; an average over trials seen in training carries the dagger."""
         seen = self.trial_seen.any(axis=0) if label == "Average" else np.zeros(len(avg), bool)
-        return [_num(a) + (DAGGER if s and not math.isnan(a) else "") for a, s in zip(avg, seen)]
+        return [format_number(a) + (DAGGER if s and not math.isnan(a) else "") for a, s in zip(avg, seen)]
 
     def to_frame(self) -> pd.DataFrame:
         """Rows × estimators with text cells (including the average rows)."""
@@ -218,11 +187,13 @@ class ErrorTable:
         return pd.DataFrame(data, index=labels, columns=self.columns)
 
 
-def _num(a: float, digits: int = DIGITS) -> str:
+def format_number(a: float, digits: int = DIGITS) -> str:
+    """A mean as printed: ``digits`` decimals, ``n/a`` for None or NaN."""
     return "n/a" if a is None or math.isnan(a) else f"{a:.{digits}f}"
 
 
-def _text(status: str, value: float, seen: bool, digits: int = DIGITS) -> str:
+def format_cell(status: str, value: float, seen: bool, digits: int = DIGITS) -> str:
+    """A cell as printed: the value (degrees, † when seen in training), ``n/a``, ``failed`` or ``–``."""
     if status == "na":
         return "n/a"
     if status == "failed":
@@ -263,12 +234,12 @@ def build_tables(df: pd.DataFrame, metric: str = "inclination", by: str = "trial
         trial_tags: dict[str, list[str]] = {}
         for _, r in sub.iterrows():
             i, j = ri[r["trial"]], ci[r["estimator"]]
-            status[i, j] = _cell_status(r, metric)
+            status[i, j] = cell_status(r, metric)
             if status[i, j] == "ok":
                 values[i, j] = float(r[metric])
-            seen[i, j] = _bool(r.get("seen_in_training", False))
+            seen[i, j] = read_bool(r.get("seen_in_training", False))
             if r["trial"] not in trial_tags or not trial_tags[r["trial"]]:
-                trial_tags[r["trial"]] = _tag_list(r.get("trial_tags"))
+                trial_tags[r["trial"]] = tag_list(r.get("trial_tags"))
         info = {}
         for c in cols:
             rows_c = sub[sub["estimator"] == c]
@@ -349,185 +320,9 @@ def _notes(t: ErrorTable) -> list[str]:
     parts = []
     for c in t.columns:
         info = t.column_info.get(c, {})
-        sensors = "9D" if _bool(info.get("uses_mag")) else "6D"
+        sensors = "9D" if read_bool(info.get("uses_mag")) else "6D"
         parts.append(f"{c}: {info.get('family', '?')}, {sensors}, look-ahead {t.lookahead_text(c)}, "
                      f"gains ({keys[t.tuning_text(c)]})")
     notes.append("Estimators — " + "; ".join(parts) + ".")
     notes.append("Gains — " + "; ".join(f"({k}) {s}" for s, k in keys.items()) + ".")
     return notes
-
-
-# -- rendering ----------------------------------------------------------------------------------
-_BOLD = {"latex": "\\textbf{{{}}}", "terminal": "[bold green]{}[/]", "html": "<b>{}</b>"}
-
-
-def _marked_rows(t: ErrorTable, fmt: str) -> tuple[list[list[str]], list[tuple[str, list[str]]]]:
-    """Body cells and footer rows as text, best per row highlighted in ``fmt``'s way."""
-    bold = _BOLD.get(fmt, "**{}**")
-    best = t.best_mask(t.values, t.status == "ok")
-    body = [[bold.format(t.cell_text(i, j)) if best[i, j] else t.cell_text(i, j) for j in range(len(t.columns))]
-            for i in range(len(t.rows))]
-    foot = []
-    for label, avg in t.average_rows():
-        b = t.best_mask(avg[None, :], np.isfinite(avg)[None, :])[0]
-        text = t.average_text(label, avg)
-        foot.append((label, [bold.format(x) if b[j] else x for j, x in enumerate(text)]))
-    return body, foot
-
-
-def _best_mark(t: ErrorTable, fmt: str) -> list[list[str]]:
-    body, foot = _marked_rows(t, fmt)
-    return body + [cells for _, cells in foot]
-
-
-_LATEX_CHARS = {
-    "\\": r"\textbackslash{}", "_": r"\_", "%": r"\%", "&": r"\&", "#": r"\#", "$": r"\$", "{": r"\{", "}": r"\}",
-    "~": r"\textasciitilde{}", "^": r"\textasciicircum{}", "|": r"$|$", "<": r"$<$", ">": r"$>$",
-    "†": r"$^\dagger$", "·": r"$\cdot$", "√": r"$\surd$", "²": r"$^2$", "³": r"$^3$", "°": r"$^\circ$",
-    "±": r"$\pm$", "×": r"$\times$", "≤": r"$\leq$", "≥": r"$\geq$", "≈": r"$\approx$", "→": r"$\to$",
-    "–": "--", "—": "---", "−": "$-$", "’": "'", "‘": "`", "“": "``", "”": "''", "…": r"\ldots{}", "µ": r"$\mu$",
-    "α": r"$\alpha$", "β": r"$\beta$", "γ": r"$\gamma$", "δ": r"$\delta$", "ε": r"$\epsilon$", "ζ": r"$\zeta$",
-    "η": r"$\eta$", "θ": r"$\theta$", "κ": r"$\kappa$", "λ": r"$\lambda$", "μ": r"$\mu$", "ν": r"$\nu$",
-    "π": r"$\pi$", "ρ": r"$\rho$", "σ": r"$\sigma$", "τ": r"$\tau$", "φ": r"$\phi$", "ψ": r"$\psi$",
-    "ω": r"$\omega$", "Δ": r"$\Delta$", "Ω": r"$\Omega$", "⊗": r"$\otimes$", "⁻": r"$^-$", "¹": r"$^1$",
-}
-
-
-def latex_escape(s: str) -> str:
-    """Text -> LaTeX that compiles with pdflatex (specials escaped, common Unicode as math)."""
-    out = []
-    for ch in str(s):
-        if ch in _LATEX_CHARS:
-            out.append(_LATEX_CHARS[ch])
-        elif ord(ch) < 128:
-            out.append(ch)
-        else:
-            plain = unicodedata.normalize("NFKD", ch).encode("ascii", "ignore").decode()
-            out.append(plain or "?")
-    return "".join(out)
-
-
-def _latex(t: ErrorTable) -> str:
-    body, foot = _marked_rows(t, "latex")
-    fix = lambda c: c.replace(DAGGER, r"$^\dagger$").replace("–", "--")  # noqa: E731
-    keys = t.tuning_keys()
-    ncol = len(t.columns)
-    lines = [r"% imubench table: needs \usepackage{booktabs} (the paper's table* layout)",
-             r"\begin{table*}[!ht]",
-             f"\\caption{{{latex_escape(t.caption)}.\\label{{tab:{_label(t)}}}}}",
-             r"\centering",
-             f"\\begin{{tabular}}{{l{'c' * ncol}}}",
-             r"\toprule",
-             f"\\textbf{{{t.row_header}}} & " + " & ".join(f"\\textbf{{{latex_escape(c)}}}" for c in t.columns) + r" \\",
-             r"{\footnotesize look-ahead} & " + " & ".join(
-                 f"{{\\footnotesize {latex_escape(t.lookahead_text(c))}}}" for c in t.columns) + r" \\",
-             r"{\footnotesize gains} & " + " & ".join(
-                 f"{{\\footnotesize ({keys[t.tuning_text(c)]})}}" for c in t.columns) + r" \\",
-             r"\midrule"]
-    for name, row in zip(t.rows, body):
-        lines.append(f"\\textbf{{{latex_escape(name)}}} & " + " & ".join(fix(c) for c in row) + r" \\")
-    lines.append(r"\midrule")
-    for label, cells in foot:
-        lines.append(f"\\textbf{{{latex_escape(label)}}} & " + " & ".join(fix(c) for c in cells) + r" \\")
-    lines += [r"\bottomrule", r"\end{tabular}"]
-    if t.notes:
-        lines += [r"\par\smallskip", r"\parbox{\textwidth}{\footnotesize",
-                  " \\\\\n".join(latex_escape(n) for n in t.notes) + "}"]
-    lines.append(r"\end{table*}")
-    return "\n".join(lines)
-
-
-def _label(t: ErrorTable) -> str:
-    raw = f"{t.dataset}-{t.metric}" + ("" if t.by == "trial" else f"-{t.by}")
-    return "".join(ch if ch.isalnum() or ch in "-:." else "-" for ch in raw)
-
-
-def render(tables: list[ErrorTable], fmt: str = "markdown", summaries: dict | None = None) -> str:
-    """Text of the tables in ``fmt`` (one of :data:`FORMATS`; ``terminal`` is rich's rendering as
-    plain text — use :func:`rich_tables` to print in colour). ``summaries`` ({dataset: summary
-    frame} from :func:`imubench.report.stats.summary`) is added to the JSON output."""
-    if fmt not in FORMATS:
-        raise ValueError(f"unknown format '{fmt}'; valid formats: {', '.join(FORMATS)}")
-    if fmt == "terminal":
-        from rich.console import Console
-        buf = io.StringIO()
-        console = Console(file=buf, width=200, color_system=None)
-        for table in rich_tables(tables):
-            console.print(table)
-        return buf.getvalue()
-    if fmt == "json":
-        return json.dumps([to_json(t, (summaries or {}).get(t.dataset)) for t in tables], indent=2, ensure_ascii=False)
-    parts = []
-    for t in tables:
-        if fmt in ("markdown", "github"):
-            body, foot = _marked_rows(t, fmt)
-            rows = [[r] + c for r, c in zip(t.rows, body)] + [[f"**{label}**"] + c for label, c in foot]
-            text = tabulate(rows, headers=[t.row_header] + t.columns, disable_numparse=True,
-                            tablefmt="pipe" if fmt == "markdown" else "github",
-                            colalign=("left",) + ("right",) * len(t.columns))
-            parts.append(f"**{t.caption}**\n\n{text}\n\n" + "\n".join(f"- {n}" for n in t.notes))
-        elif fmt == "latex":
-            parts.append(_latex(t))
-        elif fmt == "csv":
-            frame = t.to_frame()
-            frame.insert(0, "dataset", t.dataset)
-            parts.append(frame.rename_axis(t.row_header.lower()).to_csv())
-    return "\n\n".join(parts)
-
-
-def to_json(t: ErrorTable, summary: pd.DataFrame | None = None) -> dict:
-    """A table as plain data (values None where a cell has no number)."""
-    out = {
-        "dataset": t.dataset, "metric": t.metric, "by": t.by, "caption": t.caption, "notes": t.notes,
-        "columns": t.columns,
-        "estimators": {c: {"lookahead": t.lookahead_text(c), "gains": t.tuning_text(c),
-                           **{k: _json_param(k, v) for k, v in t.column_info.get(c, {}).items() if k != "fs_values"}}
-                       for c in t.columns},
-        "rows": [{t.by: r, "trials": [t.trials[k] for k in t.members[i]],
-                  "cells": {c: {"value": None if t.status[i, j] != "ok" else float(t.values[i, j]),
-                                "status": str(t.status[i, j]), "seen_in_training": bool(t.seen[i, j])}
-                            for j, c in enumerate(t.columns)}}
-                 for i, r in enumerate(t.rows)],
-        "average": {c: (None if math.isnan(a) else float(a)) for c, a in zip(t.columns, t.averages())},
-    }
-    if t.trial_seen.any():
-        out["average_unseen"] = {c: (None if math.isnan(a) else float(a))
-                                 for c, a in zip(t.columns, t.averages(exclude_seen=True))}
-    if summary is not None:
-        out["summary"] = json.loads(summary.to_json(orient="index"))
-    return out
-
-
-def _json_param(key: str, value):
-    if key == "params" and isinstance(value, str):
-        try:
-            return json.loads(value)
-        except ValueError:
-            return value
-    return value
-
-
-def rich_tables(tables: list[ErrorTable]):
-    """rich ``Table`` objects: best value per row in bold green, look-ahead and gains under the
-    column names, the notes as caption."""
-    from rich.markup import escape
-    from rich.table import Table
-
-    out = []
-    for t in tables:
-        keys = t.tuning_keys()
-        rt = Table(title=escape(t.caption), caption=escape("\n".join(t.notes)), caption_justify="left",
-                   show_lines=False)
-        rt.add_column(t.row_header, style="bold")
-        for c in t.columns:
-            rt.add_column(escape(c), justify="right")
-        rt.add_row("[dim]look-ahead[/]", *(f"[dim]{t.lookahead_text(c)}[/]" for c in t.columns))
-        rt.add_row("[dim]gains[/]", *(f"[dim]({keys[t.tuning_text(c)]})[/]" for c in t.columns), end_section=True)
-        body, foot = _marked_rows(t, "terminal")
-        for name, row in zip(t.rows, body):
-            rt.add_row(escape(name), *row)
-        rt.add_section()
-        for label, cells in foot:
-            rt.add_row(label, *cells, style="italic")
-        out.append(rt)
-    return out

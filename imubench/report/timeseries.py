@@ -12,8 +12,8 @@ import numpy as np
 import pandas as pd
 
 from ..core.metrics import METRICS
+from ..runner.rundir import estimate_path, read_bool, read_manifest, read_metrics
 from .plots import colour_map, timeseries_plot
-from .tables import _bool
 
 __all__ = ["plot_trial", "load_estimates"]
 
@@ -22,7 +22,7 @@ def load_estimates(run_dir: Path, rows: pd.DataFrame) -> tuple[dict[str, np.ndar
     """{label: (N, 4) quaternions} for the rows that have a saved estimate; {label: reason} else."""
     found, missing = {}, {}
     for _, r in rows.iterrows():
-        path = run_dir / "estimates" / str(r["dataset"]) / str(r["trial"]) / f"{r['job_id']}.npz"
+        path = estimate_path(run_dir, r["dataset"], r["trial"], r["job_id"])
         if r["status"] != "ok":
             missing[r["estimator"]] = "failed"
         elif not path.is_file():
@@ -39,7 +39,6 @@ def plot_trial(run_dir: str | Path, trial: str, dataset: str | None = None, metr
     """Write the error-over-time figure of one trial; returns its path
     (default ``RUN_DIR/timeseries_<dataset>_<trial>_<metric>.<fmt>``)."""
     from ..datasets.base import get_dataset
-    from ..runner.store import read_manifest, read_metrics
 
     if metric not in METRICS:
         raise ValueError(f"unknown metric '{metric}'; valid metrics: {', '.join(METRICS)}")
@@ -68,7 +67,7 @@ def plot_trial(run_dir: str | Path, trial: str, dataset: str | None = None, metr
                                 f"`imubench run ... --save-estimates`")
     if METRICS[metric].needs_heading:
         for _, r in rows.iterrows():
-            if r["estimator"] in estimates and not (_bool(r.get("estimates_heading")) and _bool(r.get("heading_valid", True))):
+            if r["estimator"] in estimates and not (read_bool(r.get("estimates_heading")) and read_bool(r.get("heading_valid", True))):
                 estimates.pop(r["estimator"])
                 skipped[r["estimator"]] = "cannot observe heading"
         if not estimates:
@@ -82,7 +81,7 @@ def plot_trial(run_dir: str | Path, trial: str, dataset: str | None = None, metr
             estimates.pop(label)
             skipped[label] = f"estimate has {q.shape[0]} samples, trial has {tr.n} (data changed?)"
     rmse = {r["estimator"]: float(r[metric]) for _, r in rows.iterrows() if r["estimator"] in estimates}
-    seen = {r["estimator"] for _, r in rows.iterrows() if _bool(r.get("seen_in_training"))}
+    seen = {r["estimator"] for _, r in rows.iterrows() if read_bool(r.get("seen_in_training"))}
     colours = colour_map(df["estimator"].unique())
     out = Path(out) if out else run_dir / f"timeseries_{dataset}_{trial}_{metric}.{fmt}"
     return timeseries_plot(tr, estimates, metric, out, rmse=rmse, colours=colours,

@@ -15,23 +15,16 @@ from typing import Any, Callable
 
 import pandas as pd
 
-from ..core.metrics import METRICS
 from ..datasets.base import get_dataset
 from ..estimators.base import estimator_class
 from .execute import cached_row, failed_row
 from .executors import EXECUTORS, default_jobs, execute
 from .plan import EstimatorSpec, Job, parse_estimator_list, plan_jobs
 from .provenance import environment
-from .store import (JOBS, MANIFEST, ResultCache, atomic_write_text, default_cache_dir, read_manifest,
-                    write_metrics)
+from .rundir import ESTIMATES, estimate_path, order_columns, read_manifest, write_jobs, write_manifest, write_metrics
+from .store import ResultCache, default_cache_dir
 
 __all__ = ["RunConfig", "run", "run_config", "load_params_file"]
-
-COLUMNS = ["dataset", "trial", "transform", "estimator", "status", *METRICS, "heading_offset_deg", "n_eval", "duration_s",
-           "cached", "error", "estimator_name", "params", "family", "uses_mag", "estimates_heading", "causal",
-           "lookahead_samples", "tuning", "seen_in_training", "heading_valid", "n_samples", "fs", "trial_tags",
-           "trial_fingerprint", "job_id"]
-
 
 @dataclass
 class RunConfig:
@@ -147,16 +140,16 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
         "seeds": {"synthetic": "per trial, see trial meta (imubench.datasets.synthetic.SEED + index)"},
         "n_jobs": len(jobs),
     }
-    atomic_write_text(run_dir / MANIFEST, json.dumps(manifest, indent=2, default=str))
-    atomic_write_text(run_dir / JOBS, "".join(json.dumps(j.as_dict(), default=str) + "\n" for j in jobs))
+    write_manifest(run_dir, manifest)
+    write_jobs(run_dir, (j.as_dict() for j in jobs))
 
     t0 = time.perf_counter()
     rows: dict[str, dict] = {}
     cache = ResultCache(cache_dir) if cache_dir else None
     pending: list[Job] = []
     for job in jobs:
-        saved = not job.save_estimate or (run_dir / "estimates" / job.trial.dataset / job.trial.name
-                                          / f"{job.job_id}.npz").is_file()
+        saved = not job.save_estimate or estimate_path(run_dir, job.trial.dataset, job.trial.name,
+                                                       job.job_id).is_file()
         usable = cache is not None and saved and fingerprints[job.trial.key]
         hit = cached_row(job, cache, fingerprints[job.trial.key]) if usable else None
         if hit is not None:
@@ -167,7 +160,7 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
     for job in pending:
         groups.setdefault(job.trial.key, []).append(job)
     context = {"cache_dir": cache_dir, "fingerprints": fingerprints,
-               "estimates_dir": str(run_dir / "estimates") if config.save_estimates else None}
+               "estimates_dir": str(run_dir / ESTIMATES) if config.save_estimates else None}
 
     def report(new_rows):
         for r in new_rows:
@@ -184,18 +177,18 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
             report(group_rows)
     except KeyboardInterrupt:
         manifest.update(status="interrupted", jobs_done=len(rows))
-        atomic_write_text(run_dir / MANIFEST, json.dumps(manifest, indent=2, default=str))
+        write_manifest(run_dir, manifest)
         raise
     for job in jobs:  # a worker that died takes its jobs with it: never lose a row silently
         if job.job_id not in rows:
             rows[job.job_id] = failed_row(job, "no result returned by the executor (worker lost)")
     df = pd.DataFrame([rows[j.job_id] for j in jobs])
-    df = df[[c for c in COLUMNS if c in df.columns] + [c for c in df.columns if c not in COLUMNS]]
+    df = order_columns(df)
     write_metrics(run_dir, df)
     manifest.update(status="complete", finished=_dt.datetime.now().isoformat(timespec="seconds"),
                     wall_s=round(time.perf_counter() - t0, 3), jobs_failed=int((df["status"] == "failed").sum()),
                     jobs_cached=int(df["cached"].sum()))
-    atomic_write_text(run_dir / MANIFEST, json.dumps(manifest, indent=2, default=str))
+    write_manifest(run_dir, manifest)
     df.attrs["run_dir"] = str(run_dir)
     return df
 

@@ -1,9 +1,7 @@
-"""The results store: run directories, atomic writes, the content-addressed result cache.
+"""The results store: atomic writes and the content-addressed result cache.
 
-A run directory ``results/<run-id>/`` holds ``metrics.csv`` and ``metrics.parquet`` (one row
-per job), ``manifest.json`` (everything needed to reproduce the run), ``jobs.jsonl`` (the
-plan), and optionally ``estimates/`` (per-sample quaternions, ``--save-estimates``). Every file
-is written to a temporary name and renamed, so no half-written file is ever read as a result.
+Every file of a run directory (its layout: :mod:`imubench.runner.rundir`) and of the cache is
+written to a temporary name and renamed, so no half-written file is ever read as a result.
 """
 from __future__ import annotations
 
@@ -14,15 +12,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-import pandas as pd
+__all__ = ["ResultCache", "atomic_write_bytes", "atomic_write_text", "default_cache_dir"]
 
-__all__ = ["ResultCache", "atomic_write_text", "write_metrics", "read_metrics", "read_manifest", "read_run",
-           "default_cache_dir"]
-
-METRICS_CSV = "metrics.csv"
-METRICS_PARQUET = "metrics.parquet"
-MANIFEST = "manifest.json"
-JOBS = "jobs.jsonl"
 CACHE_ENV = "IMUBENCH_CACHE"
 
 
@@ -33,6 +24,7 @@ def default_cache_dir() -> Path:
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to a temporary file next to ``path``, fsync it, rename it to ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -49,6 +41,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
 
 
 def atomic_write_text(path: Path, text: str) -> None:
+    """:func:`atomic_write_bytes` of UTF-8 text."""
     atomic_write_bytes(path, text.encode())
 
 
@@ -76,44 +69,3 @@ class ResultCache:
 
     def put(self, key: str, result: dict[str, Any]) -> None:
         atomic_write_text(self._path(key), json.dumps(result, default=float))
-
-
-def write_metrics(run_dir: Path, df: pd.DataFrame) -> None:
-    """Write ``metrics.csv`` and ``metrics.parquet`` atomically."""
-    run_dir = Path(run_dir)
-    atomic_write_text(run_dir / METRICS_CSV, df.to_csv(index=False))
-    fd, tmp = tempfile.mkstemp(dir=run_dir, prefix=".metrics.", suffix=".parquet.tmp")
-    os.close(fd)
-    try:
-        df.to_parquet(tmp, index=False)
-        os.replace(tmp, run_dir / METRICS_PARQUET)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
-def read_metrics(run_dir: str | os.PathLike) -> pd.DataFrame:
-    """The metrics table of a run directory (parquet if present, else CSV)."""
-    run_dir = Path(run_dir)
-    if (run_dir / METRICS_PARQUET).is_file():
-        return pd.read_parquet(run_dir / METRICS_PARQUET)
-    if (run_dir / METRICS_CSV).is_file():
-        return pd.read_csv(run_dir / METRICS_CSV, keep_default_na=True)
-    raise FileNotFoundError(f"{run_dir}: no {METRICS_PARQUET} or {METRICS_CSV}: not a finished imubench run")
-
-
-def read_run(run_dir: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
-    """A run's metrics table and its manifest (``{}`` when the directory has none)."""
-    df = read_metrics(run_dir)
-    try:
-        return df, read_manifest(run_dir)
-    except FileNotFoundError:
-        return df, {}
-
-
-def read_manifest(run_dir: str | os.PathLike) -> dict[str, Any]:
-    path = Path(run_dir) / MANIFEST
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: missing manifest: not an imubench run directory")
-    with open(path) as fh:
-        return json.load(fh)

@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 import imubench
-from imubench.runner.store import write_metrics
+from imubench.runner.rundir import write_metrics
 
 TRIALS = "static_tilted_100hz,slow_rotation_100hz,fast_rotation_200hz,combined_100hz,rotation_with_breaks_100hz"
 ESTIMATORS = "gyro,acc,madgwick,madgwick9d"
