@@ -9,6 +9,7 @@ from ..core.metrics import METRICS
 from ..runner.api import load_params_file
 from ..runner.executors import EXECUTORS
 from ..runner.plan import parse_set_options
+from ..runner.rundir import SWEEP_CSV, SWEEP_MD
 from ..runner.store import atomic_write_text
 from ..sweep import sweep
 from .common import command_line, console, csv_list, user_errors
@@ -50,9 +51,9 @@ def sweep_cmd(estimators, datasets, vary, base, trials, data_root, set_, params_
         rt.caption = "† includes trials the estimator saw in training (or validation)"
     console.print(rt)
     md = tabulate(table.reset_index().values.tolist(), headers=[res.name, *table.columns], tablefmt="github")
-    atomic_write_text(res.run_dir / "sweep.md", md + "\n")
+    atomic_write_text(res.run_dir / SWEEP_MD, md + "\n")
     failed = int(res.summary["failed"].sum())
-    console.print(f"{len(res.jobs)} jobs ({failed} failed); summary: {res.run_dir / 'sweep.csv'}, "
+    console.print(f"{len(res.jobs)} jobs ({failed} failed); summary: {res.run_dir / SWEEP_CSV}, "
                   f"plot: {res.run_dir / f'sweep_{metric}.png'}", highlight=False)
 
 

@@ -24,7 +24,7 @@ from ..runner.store import atomic_write_text
 from .plots import boxplot, colour_map
 from .stats import STATS_NOTE, SEED, paired_rows, paired_tests, summary, summary_rows
 from .render import marked_rows
-from .tables import ErrorTable, build_tables
+from .tables import ErrorTable, build_tables, format_mean_ci
 
 __all__ = ["build_html", "write_html"]
 
@@ -236,12 +236,11 @@ def _sweep_section(run_dir: Path) -> list[str]:
         row = [spec]
         for est in ests:
             r = summ[(summ["vary"] == spec) & (summ["estimator"] == est)]
-            if r.empty or not np.isfinite(r["mean"].iloc[0]):
+            if r.empty:
                 row.append("failed")
                 continue
             r = r.iloc[0]
-            row.append(f"{r['mean']:.2f} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]"
-                       + ("†" if int(r.get("seen_in_training", 0) or 0) else ""))
+            row.append(format_mean_ci(r["mean"], r["ci_low"], r["ci_high"], int(r.get("seen_in_training", 0) or 0)))
         rows.append(row)
     out = [f'<h2 id="sweep">Sweep over {_e(sw["vary"])}</h2>',
            f'<p>{_e(sw["metric"])} error (RMSE, deg): mean [95 % bootstrap CI] over trials'

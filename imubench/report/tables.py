@@ -29,7 +29,7 @@ import pandas as pd
 from ..core.metrics import METRICS
 from ..runner.rundir import cell_status, read_bool, tag_list
 
-__all__ = ["ErrorTable", "build_tables", "trial_groups", "format_number", "format_cell", "BY", "DAGGER", "DIGITS"]
+__all__ = ["ErrorTable", "build_tables", "trial_groups", "format_number", "format_cell", "format_mean_ci", "BY", "DAGGER", "DIGITS"]
 
 BY = ("trial", "group", "tag")
 DAGGER = "†"
@@ -201,6 +201,15 @@ def format_cell(status: str, value: float, seen: bool, digits: int = DIGITS) -> 
     if status == "missing":
         return "–"
     return f"{value:.{digits}f}" + (DAGGER if seen else "")
+
+
+def format_mean_ci(mean: float, low: float, high: float, seen: int | bool = False) -> str:
+    """A mean over trials with its CI (deg): ``mean [low, high]``, ``mean`` alone when the CI is
+    undefined, ``failed`` when no trial has a value; † when the mean includes trials seen in training."""
+    if not np.isfinite(mean):
+        return "failed"
+    ci = f" [{low:.{DIGITS}f}, {high:.{DIGITS}f}]" if np.isfinite(low) and np.isfinite(high) else ""
+    return f"{mean:.{DIGITS}f}{ci}" + (DAGGER if seen else "")
 
 
 # -- building -----------------------------------------------------------------------------------

@@ -1,5 +1,6 @@
 """Generalisation sweeps: re-run a benchmark over transformed copies of each trial and report the
-error against the varied quantity (mean and 95 % bootstrap CI over trials)."""
+error against the varied quantity (mean and 95 % bootstrap CI over trials, the report's
+:func:`~imubench.report.stats.bootstrap_ci`)."""
 from __future__ import annotations
 
 import json
@@ -10,10 +11,12 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from ..core.metrics import METRICS
+from ..report.stats import bootstrap_ci
+from ..report.tables import format_mean_ci
 from ..runner.api import run
+from ..runner.rundir import SWEEP_CSV, SWEEP_JSON
 from ..runner.store import atomic_write_text
 from ..transforms import parse_transform
 
@@ -42,27 +45,17 @@ def parse_vary(text: str) -> tuple[str, list[str]]:
     return name, specs
 
 
-def _ci(values: np.ndarray, seed: int = 0) -> tuple[float, float]:
-    """95 % bootstrap CI of the mean (BCa, 2000 resamples, seeded); a point for n < 3."""
-    values = values[np.isfinite(values)]
-    if len(values) < 3 or np.ptp(values) == 0:
-        m = float(np.mean(values)) if len(values) else float("nan")
-        return m, m
-    res = stats.bootstrap((values,), np.mean, confidence_level=0.95, n_resamples=2000, method="BCa",
-                          random_state=np.random.default_rng(seed))
-    return float(res.confidence_interval.low), float(res.confidence_interval.high)
-
-
 def summarise(df: pd.DataFrame, metric: str, specs: list[str]) -> pd.DataFrame:
-    """Rows = (varied value, estimator): mean, 95 % CI, n trials, failed jobs, and how many of the
-    trials the estimator saw in training (a transformed copy of a training trial is still seen)."""
+    """Rows = (varied value, estimator): mean, 95 % CI (:func:`~imubench.report.stats.bootstrap_ci`;
+    NaN for fewer than two trials), n trials, failed jobs, and how many of the trials the estimator
+    saw in training (a transformed copy of a training trial is still seen)."""
     rows = []
     for spec in specs:
         value = parse_transform(spec)[1]
         sub = df[df["transform"].fillna("").str.split(";").str[0] == spec]
         for est, g in sub.groupby("estimator", sort=False):
             ok = g[g["status"] == "ok"][metric].to_numpy(dtype=float)
-            lo, hi = _ci(ok)
+            lo, hi = bootstrap_ci(ok)
             seen = int(g["seen_in_training"].astype(bool).sum()) if "seen_in_training" in g else 0
             rows.append({"vary": spec, "value": value, "estimator": est, "mean": float(np.mean(ok)) if len(ok) else np.nan,
                          "ci_low": lo, "ci_high": hi, "n": int(len(ok)), "failed": int((g["status"] != "ok").sum()),
@@ -82,10 +75,10 @@ class SweepResult:
     run_dir: Path
 
     def table(self) -> pd.DataFrame:
-        """Rows = varied value, columns = estimators, cells ``mean [low, high]``; † when the mean
-        includes trials the estimator saw in training."""
+        """Rows = varied value, columns = estimators, cells ``mean [low, high]`` (``mean`` alone where
+        the CI is undefined); † when the mean includes trials the estimator saw in training."""
         s = self.summary.copy()
-        s["cell"] = [(f"{m:.2f} [{lo:.2f}, {hi:.2f}]" + ("†" if seen else "")) if np.isfinite(m) else "failed"
+        s["cell"] = [format_mean_ci(m, lo, hi, seen)
                      for m, lo, hi, seen in zip(s["mean"], s["ci_low"], s["ci_high"], s["seen_in_training"])]
         t = s.pivot(index="vary", columns="estimator", values="cell")
         return t.loc[self.specs, list(dict.fromkeys(s["estimator"]))]
@@ -133,8 +126,8 @@ def sweep(estimators: list[str] | str, datasets: list[str] | str, vary: str, met
     df = run(estimators, datasets, transforms=[[s, *base] for s in specs], out=out, **run_kwargs)
     run_dir = Path(df.attrs["run_dir"])
     result = SweepResult(name, metric, specs, df, summarise(df, metric, specs), run_dir)
-    atomic_write_text(run_dir / "sweep.csv", result.summary.to_csv(index=False))
-    atomic_write_text(run_dir / "sweep.json", json.dumps({
+    atomic_write_text(run_dir / SWEEP_CSV, result.summary.to_csv(index=False))
+    atomic_write_text(run_dir / SWEEP_JSON, json.dumps({
         "vary": name, "values": specs, "base": base, "metric": metric,
         "summary": result.summary.to_dict(orient="records")}, indent=2, default=float))
     plot_sweep(result, run_dir / f"sweep_{metric}.png")

@@ -186,3 +186,11 @@ def test_latex_compiles(metrics, leaky_run, tmp_path):
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stdout[-3000:]
     assert (tmp_path / "t.pdf").read_bytes()[:5] == b"%PDF-"
+
+
+def test_format_mean_ci():
+    from imubench.report.tables import format_mean_ci
+    assert format_mean_ci(1.234, 1.0, 1.5) == "1.23 [1.00, 1.50]"
+    assert format_mean_ci(1.234, 1.0, 1.5, seen=2) == "1.23 [1.00, 1.50]†"
+    assert format_mean_ci(1.234, float("nan"), float("nan")) == "1.23"  # one trial: no CI
+    assert format_mean_ci(float("nan"), float("nan"), float("nan")) == "failed"

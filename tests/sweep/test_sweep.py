@@ -30,6 +30,11 @@ def test_sweep_cli_table_plot_and_manifest(tmp_path):
     m = summary.loc[(summary.estimator == "madgwick(beta=0.05)") & (summary.vary == "gyro_bias=0deg/s"), "mean"].iloc[0]
     plain = jobs[(jobs.estimator == "madgwick(beta=0.05)") & (jobs["transform"] == "gyro_bias=0deg/s")]["inclination"].mean()
     assert np.isclose(m, plain)
+    # one definition of "95 % CI" in sweeps and reports: the report's bootstrap, resamples and seed
+    from imubench.report.stats import bootstrap_ci
+    for _, r in summary.iterrows():
+        sel = jobs[(jobs.estimator == r["estimator"]) & (jobs["transform"] == r["vary"])]["inclination"]
+        assert (r["ci_low"], r["ci_high"]) == pytest.approx(bootstrap_ci(sel.to_numpy()))
 
 
 def test_sweep_bad_vary_exits_2():
