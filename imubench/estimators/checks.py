@@ -420,8 +420,3 @@ def pytest_run_check(name: str, check: str) -> None:
                     f"remove the declaration", pytrace=False)
     if res.status == "failed":
         pytest.fail(f"{name} fails {check}: {res.message}", pytrace=False)
-
-
-def describe_checks() -> list[dict[str, Any]]:
-    """Name, first docstring line and applicability of every check (for docs and CLIs)."""
-    return [{"check": c.name, "description": c.doc, "applies_to": c.needs or "all"} for c in CHECKS]
