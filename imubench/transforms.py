@@ -29,6 +29,7 @@ import numpy as np
 from scipy.signal import resample_poly
 
 from .core import quat as Q
+from .core.errors import UsageError
 from .core.trial import Trial
 
 __all__ = ["parse_transform", "apply_transforms", "TRANSFORMS", "TransformError", "resample"]
@@ -36,7 +37,7 @@ __all__ = ["parse_transform", "apply_transforms", "TRANSFORMS", "TransformError"
 GRAVITY = 9.81
 
 
-class TransformError(ValueError):
+class TransformError(UsageError):
     """A transform spec that cannot be parsed or applied to this trial."""
 
 

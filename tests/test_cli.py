@@ -114,3 +114,41 @@ def test_entry_point_plugins_appear(tmp_path, make_plugin):
     cli = Path(sys.executable).with_name("imubench")
     res = subprocess.run([str(cli), "estimators"], capture_output=True, text=True, env=env, timeout=120)
     assert "plugin-identity" in res.stdout
+
+
+BAD_VARY = ["sweep", "-e", "gyro", "-d", "synthetic", "--vary", "rate"]
+
+
+def test_a_usage_error_is_one_line_and_exit_2():
+    res = CliRunner().invoke(main, BAD_VARY)
+    assert res.exit_code == 2 and isinstance(res.exception, SystemExit)
+    assert res.output == "error: --vary expects NAME=V1,V2,…[UNIT], got 'rate'\n"
+
+
+def test_a_bug_shows_its_traceback_and_debug_shows_every_traceback(tmp_path, monkeypatch):
+    import imubench.cli.report as cli_report
+    from imubench.core.errors import UsageError
+
+    def bug(run_dir):
+        raise ValueError("operands could not be broadcast")  # a ValueError that is no usage error
+
+    monkeypatch.setattr(cli_report, "read_metrics", bug)
+    res = CliRunner().invoke(main, ["report", str(tmp_path)])
+    assert res.exit_code == 1 and isinstance(res.exception, ValueError)  # not turned into exit 2
+    assert "operands could not be broadcast" not in res.output
+    # --debug: a usage error propagates too, traceback and all
+    res = CliRunner().invoke(main, ["--debug", *BAD_VARY])
+    assert res.exit_code == 1 and isinstance(res.exception, UsageError) and "--vary expects" in str(res.exception)
+    # as a process: the traceback is printed
+    code = textwrap.dedent(f"""
+        import sys
+        import imubench.cli.report as r
+        def bug(run_dir):
+            raise ValueError("operands could not be broadcast")
+        r.read_metrics = bug
+        from imubench.cli import main
+        main(["report", {str(tmp_path)!r}])
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 1 and "Traceback" in proc.stderr and "read_metrics" not in proc.stdout
+    assert proc.stderr.strip().endswith("ValueError: operands could not be broadcast")

@@ -49,5 +49,6 @@ class LazyGroup(click.Group):
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="imubench")
-def main() -> None:
+@click.option("--debug", is_flag=True, help="Show the traceback of every error, usage errors included.")
+def main(debug: bool) -> None:
     """imubench: compare IMU attitude estimators (learned and classical) on real datasets."""

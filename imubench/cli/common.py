@@ -1,7 +1,9 @@
 """Helpers shared by the CLI commands: error handling and exit codes (documented in the README).
 
 Exit codes: 0 success; 1 a check failed (e.g. `datasets verify`, `check`); 2 bad usage
-(unknown estimator/dataset/metric name, bad option); 3 the run finished but some jobs failed.
+(unknown estimator/dataset/metric name, bad option or input); 3 the run finished but some jobs
+failed. A usage error is one message line; any other exception is a bug and shows its
+traceback; ``imubench --debug`` shows the traceback of usage errors too.
 """
 from __future__ import annotations
 
@@ -11,26 +13,40 @@ import sys
 import click
 from rich.console import Console
 
+from ..core.errors import UsageError
 from ..core.names import UnknownNameError
 from ..core.trial import TrialValidationError
-from ..datasets.base import DataNotFoundError
+from ..datasets import DataNotFoundError, DatasetFormatError
 
 EXIT_CHECK_FAILED = 1
 EXIT_USAGE = 2
 EXIT_JOBS_FAILED = 3
 
+#: what the user can fix: a one-line message and exit 2 (click's own usage errors exit 2 too)
+USER_ERRORS = (UsageError, UnknownNameError, DataNotFoundError, DatasetFormatError, TrialValidationError,
+               FileNotFoundError)
+
 console = Console()
 err_console = Console(stderr=True)
 
 
+def debug_enabled() -> bool:
+    """Whether ``imubench --debug`` was given (False outside a click command)."""
+    ctx = click.get_current_context(silent=True)
+    return bool(ctx and ctx.find_root().params.get("debug"))
+
+
 def user_errors(fn):
-    """Turn expected user errors into a one-line message and exit code 2 (no traceback)."""
+    """Turn the errors of :data:`USER_ERRORS` into a one-line message and exit code 2; every other
+    exception propagates with its traceback, and with ``--debug`` so do these."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
-        except (UnknownNameError, DataNotFoundError, TrialValidationError, ValueError, FileNotFoundError) as exc:
+        except USER_ERRORS as exc:
+            if debug_enabled():
+                raise
             err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
             sys.exit(EXIT_USAGE)
 

@@ -5,6 +5,7 @@ from pathlib import Path
 
 import click
 
+from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from ..report import BY, FORMATS, build_tables, render, rich_tables, write_boxplots
 from ..runner.rundir import METRICS_CSV, read_metrics
@@ -28,7 +29,7 @@ def _format_for(output: str | None, fmt: str | None) -> str:
         return "terminal"
     ext = Path(output).suffix.lower()
     if ext not in EXTENSIONS:
-        raise ValueError(f"{output}: cannot tell the format from '{ext or 'no extension'}'; use one of "
+        raise UsageError(f"{output}: cannot tell the format from '{ext or 'no extension'}'; use one of "
                          f"{', '.join(sorted(EXTENSIONS))} or --format")
     return EXTENSIONS[ext]
 
@@ -79,7 +80,7 @@ def report_cmd(run_dir, fmt, metric, by, tags, group_depth, output, stats, exclu
         a, b = (Path(p) for p in compare)
         fmt = _format_for(output, fmt)
         if fmt == "html":
-            raise ValueError("--compare writes text formats (terminal, markdown, github, latex, csv, json)")
+            raise UsageError("--compare writes text formats (terminal, markdown, github, latex, csv, json)")
         comps = compare_runs(read_metrics(a), read_metrics(b), metric, a.name, b.name, match=match)
         _emit(render_comparison(comps, fmt), output, "comparison")
         return
@@ -149,11 +150,11 @@ def plot_cmd(run_dir, trial, dataset, metric, estimators, by_group, output, fmt,
     if estimators:
         df = df[df["estimator"].isin(estimators)]
     if df.empty:
-        raise ValueError("nothing to plot: no rows match --dataset/--estimators")
+        raise UsageError("nothing to plot: no rows match --dataset/--estimators")
     tables = build_tables(df, metric, by="group" if by_group else "trial")
     if output:
         if len(tables) > 1:
-            raise ValueError(f"--output names one file, but the run has {len(tables)} datasets: pass --dataset")
+            raise UsageError(f"--output names one file, but the run has {len(tables)} datasets: pass --dataset")
         from ..report.plots import boxplot
         paths = [boxplot(tables[0], output, by_group=by_group)]
     else:

@@ -5,6 +5,7 @@ import shlex
 
 import click
 
+from ..core.errors import UsageError
 from .common import command_line, console, csv_list, err_console, user_errors
 
 
@@ -102,7 +103,7 @@ def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, los
     try:
         result = train(cfg, log=lambda s: err_console.print(s, highlight=False, soft_wrap=True))
     except CheckpointError as exc:
-        raise ValueError(str(exc)) from exc
+        raise UsageError(str(exc)) from exc
     if lr_find:
         res = result["lr_find"]
         console.print(f"suggested learning rate: {res['suggestion']:.3g} (steepest descent, the paper's rule), "

@@ -7,6 +7,8 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+from ..core.errors import UsageError
+
 CONFIG_ENV = "IMUBENCH_DATASETS_TOML"
 _PACKAGE_DIR = Path(__file__).resolve().parent
 
@@ -28,7 +30,7 @@ def _read(path: str) -> dict[str, Any]:
         try:
             return tomllib.load(fh)
         except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: invalid TOML: {exc}") from exc
+            raise UsageError(f"{path}: invalid TOML: {exc}") from exc
 
 
 def load_config() -> dict[str, Any]:

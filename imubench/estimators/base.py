@@ -16,6 +16,7 @@ from typing import Any, Callable, ClassVar, Mapping, Sequence
 
 import numpy as np
 
+from ..core.errors import UsageError
 from ..core.names import UnknownNameError, canonical_name
 from ..core.registry import Registry
 from ..core.trial import Sensors, Trial
@@ -26,7 +27,7 @@ __all__ = [
 ]
 
 
-class EstimatorInputError(ValueError):
+class EstimatorInputError(UsageError):
     """The trial lacks what the estimator needs (e.g. a 9D filter on a trial without magnetometer)."""
 
 
@@ -77,7 +78,7 @@ class Estimator:
         unknown = sorted(set(names) - set(valid))
         if unknown:
             what = "parameter" if len(unknown) == 1 else "parameters"
-            raise ValueError(f"estimator '{label or cls.name}' has no {what} {', '.join(map(repr, unknown))}; "
+            raise UsageError(f"estimator '{label or cls.name}' has no {what} {', '.join(map(repr, unknown))}; "
                              f"parameters: {', '.join(valid) or 'none'}")
 
     def get_params(self) -> dict[str, Any]:

@@ -6,6 +6,7 @@ import io
 
 from tabulate import tabulate
 
+from ..core.errors import UsageError
 from .render import latex_escape
 
 TEXT_FORMATS = ("terminal", "markdown", "github", "latex", "csv")
@@ -31,7 +32,7 @@ def emit_table(title: str, head: list[str], rows: list[list[str]], fmt: str, not
         return "\n".join(lines + [r"\end{table*}"])
     tf = {"terminal": "simple_outline", "markdown": "pipe", "github": "github"}.get(fmt)
     if tf is None:
-        raise ValueError(f"unknown format '{fmt}'; valid formats: {', '.join(TEXT_FORMATS)}")
+        raise UsageError(f"unknown format '{fmt}'; valid formats: {', '.join(TEXT_FORMATS)}")
     text = tabulate(rows, headers=head, tablefmt=tf, disable_numparse=True) if rows else "(no rows)"
     top = title if fmt == "terminal" else f"**{title}**"
     tail = "\n".join(n if fmt == "terminal" else f"- {n}" for n in notes)

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from ..runner.rundir import cell_status
 from ..runner.store import atomic_write_text
@@ -116,9 +117,9 @@ def read_baseline(path: str | Path) -> dict:
         raise FileNotFoundError(f"{path}: no such baseline (create it with `imubench check RUN_DIR --baseline "
                                 f"{path} --update`)") from None
     except ValueError as exc:
-        raise ValueError(f"{path}: not a JSON baseline: {exc}") from None
+        raise UsageError(f"{path}: not a JSON baseline: {exc}") from None
     if not isinstance(data, dict) or data.get("imubench_baseline") != BASELINE_VERSION or "cells" not in data:
-        raise ValueError(f"{path}: not an imubench baseline (version {BASELINE_VERSION})")
+        raise UsageError(f"{path}: not an imubench baseline (version {BASELINE_VERSION})")
     return data
 
 

@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
+from ..core.errors import UsageError
 from ._text import emit_table
 from .stats import holm, rank_biserial
 from .tables import build_tables, format_cell
@@ -80,7 +81,7 @@ def _frame_tables(df: pd.DataFrame, metric: str):
 
 def _by_name(df: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, str]]:
     if "estimator_name" not in df or df.groupby("estimator_name")["estimator"].nunique().max() > 1:
-        raise ValueError("match='name' needs one setting per estimator name in each run")
+        raise UsageError("match='name' needs one setting per estimator name in each run")
     labels = dict(zip(df["estimator_name"], df["estimator"]))
     return df.assign(estimator=df["estimator_name"]), labels
 
@@ -93,7 +94,7 @@ def compare_runs(df_a: pd.DataFrame, df_b: pd.DataFrame, metric: str = "inclinat
     registered ``name`` (e.g. default against tuned gains: ``madgwick`` vs ``madgwick(beta=0.05)``).
     """
     if match not in ("label", "name"):
-        raise ValueError(f"match must be 'label' or 'name', got {match!r}")
+        raise UsageError(f"match must be 'label' or 'name', got {match!r}")
     settings = []
     if match == "name":
         (df_a, la), (df_b, lb) = _by_name(df_a), _by_name(df_b)

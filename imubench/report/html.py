@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from .. import __version__
+from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from ..runner.rundir import SWEEP_JSON, read_bool, read_run
 from ..runner.store import atomic_write_text
@@ -183,7 +184,7 @@ def build_html(run_dir: str | Path, metric: str = "inclination", by: str = "tria
     metrics = [metric] + [m for m in extra_metrics if m != metric]
     for m in metrics:
         if m not in METRICS:
-            raise ValueError(f"unknown metric '{m}'; valid metrics: {', '.join(METRICS)}")
+            raise UsageError(f"unknown metric '{m}'; valid metrics: {', '.join(METRICS)}")
     colours = colour_map(df["estimator"].unique())
     run_id = manifest.get("run_id", run_dir.name)
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',

@@ -17,6 +17,7 @@ matplotlib.use("Agg", force=False)
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..core.errors import UsageError  # noqa: E402
 from ..core.metrics import METRICS  # noqa: E402
 from .tables import DAGGER, ErrorTable  # noqa: E402
 
@@ -56,7 +57,7 @@ def colour_map(labels) -> dict[str, tuple[float, float, float]]:
 def _save(fig, path: str | Path) -> Path:
     path = Path(path)
     if path.suffix.lower().lstrip(".") not in FIGURE_FORMATS:
-        raise ValueError(f"{path}: figure format must be one of {', '.join(FIGURE_FORMATS)}")
+        raise UsageError(f"{path}: figure format must be one of {', '.join(FIGURE_FORMATS)}")
     path.parent.mkdir(parents=True, exist_ok=True)
     with matplotlib.rc_context({"svg.fonttype": "none"}):   # SVG text stays text (searchable)
         fig.savefig(path)
@@ -180,7 +181,7 @@ def error_series(trial, q_est: np.ndarray, metric: str) -> np.ndarray:
     elif metric == "total_yawfree":
         ang = error_angles(Q.remove_heading(q_est), Q.remove_heading(q_ref))["total"]
     else:
-        raise ValueError(f"unknown metric '{metric}'; valid metrics: {', '.join(METRICS)}")
+        raise UsageError(f"unknown metric '{metric}'; valid metrics: {', '.join(METRICS)}")
     return np.degrees(ang)
 
 

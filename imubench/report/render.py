@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 from tabulate import tabulate
 
+from ..core.errors import UsageError
 from .tables import DAGGER, ErrorTable
 
 __all__ = ["FORMATS", "render", "rich_tables", "to_json", "marked_rows", "latex_escape"]
@@ -105,7 +106,7 @@ def render(tables: list[ErrorTable], fmt: str = "markdown", summaries: dict | No
     plain text — use :func:`rich_tables` to print in colour). ``summaries`` ({dataset: summary
     frame} from :func:`imubench.report.stats.summary`) is added to the JSON output."""
     if fmt not in FORMATS:
-        raise ValueError(f"unknown format '{fmt}'; valid formats: {', '.join(FORMATS)}")
+        raise UsageError(f"unknown format '{fmt}'; valid formats: {', '.join(FORMATS)}")
     if fmt == "terminal":
         from rich.console import Console
         buf = io.StringIO()

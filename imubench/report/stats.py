@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
+from ..core.errors import UsageError
 from .tables import ErrorTable
 
 __all__ = ["summary", "paired_tests", "holm", "rank_biserial", "bootstrap_ci", "render_stats", "SEED"]
@@ -201,7 +202,7 @@ def render_stats(table: ErrorTable, fmt: str = "markdown", exclude_seen: bool = 
         return "\n".join(lines)
     tf = {"markdown": "pipe", "github": "github", "terminal": "simple_outline"}.get(fmt)
     if tf is None:
-        raise ValueError(f"unknown format '{fmt}' for statistics")
+        raise UsageError(f"unknown format '{fmt}' for statistics")
     bold = "**{}**" if fmt != "terminal" else "{}"
     return (f"{bold.format(title)}\n\n" + tabulate(sr, headers=sh, tablefmt=tf, disable_numparse=True)
             + "\n\n" + tabulate(pr, headers=ph, tablefmt=tf, disable_numparse=True) + f"\n\n{note}")

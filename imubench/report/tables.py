@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from ..runner.rundir import cell_status, read_bool, tag_list
 
@@ -222,9 +223,9 @@ def build_tables(df: pd.DataFrame, metric: str = "inclination", by: str = "trial
     with ``by="group"``, how many leading tags define a group (default: automatic).
     """
     if metric not in METRICS:
-        raise ValueError(f"unknown metric '{metric}'; valid metrics: {', '.join(METRICS)}")
+        raise UsageError(f"unknown metric '{metric}'; valid metrics: {', '.join(METRICS)}")
     if by not in BY:
-        raise ValueError(f"unknown row mode '{by}'; valid: {', '.join(BY)}")
+        raise UsageError(f"unknown row mode '{by}'; valid: {', '.join(BY)}")
     tf = df["transform"].astype("string").fillna("") if "transform" in df.columns else None
     if tf is not None and tf.ne("").any():
         # a sweep: every transformed copy is its own row (``trial@rate=50``), never merged
@@ -280,7 +281,7 @@ def _rows(trials, trial_tags, by, tags, group_depth):
     wanted = [t for t in (tags or [x for x in present if x not in common])]
     unknown = [t for t in wanted if t not in present]
     if unknown:
-        raise ValueError(f"unknown tag(s) {', '.join(unknown)}; tags of these trials: {', '.join(present) or 'none'}")
+        raise UsageError(f"unknown tag(s) {', '.join(unknown)}; tags of these trials: {', '.join(present) or 'none'}")
     members = [[i for i, t in enumerate(trials) if tag in trial_tags.get(t, [])] for tag in wanted]
     return [f"{g} ({len(mm)})" for g, mm in zip(wanted, members)], members, {}
 

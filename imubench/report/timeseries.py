@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from ..runner.rundir import estimate_path, read_bool, read_manifest, read_metrics
 from .plots import colour_map, timeseries_plot
@@ -41,7 +42,7 @@ def plot_trial(run_dir: str | Path, trial: str, dataset: str | None = None, metr
     from ..datasets.base import get_dataset
 
     if metric not in METRICS:
-        raise ValueError(f"unknown metric '{metric}'; valid metrics: {', '.join(METRICS)}")
+        raise UsageError(f"unknown metric '{metric}'; valid metrics: {', '.join(METRICS)}")
     run_dir = Path(run_dir)
     df = read_metrics(run_dir)
     rows = df[df["trial"] == trial]
@@ -49,16 +50,16 @@ def plot_trial(run_dir: str | Path, trial: str, dataset: str | None = None, metr
         rows = rows[rows["dataset"] == dataset]
     if rows.empty:
         names = sorted(set(df["trial"]))
-        raise ValueError(f"trial '{trial}' is not in {run_dir} (trials: {', '.join(names[:20])}"
+        raise UsageError(f"trial '{trial}' is not in {run_dir} (trials: {', '.join(names[:20])}"
                          f"{' …' if len(names) > 20 else ''})")
     datasets = sorted(set(rows["dataset"]))
     if len(datasets) > 1:
-        raise ValueError(f"trial '{trial}' is in several datasets ({', '.join(datasets)}): pass --dataset")
+        raise UsageError(f"trial '{trial}' is in several datasets ({', '.join(datasets)}): pass --dataset")
     dataset = datasets[0]
     if estimators:
         unknown = [e for e in estimators if e not in set(rows["estimator"])]
         if unknown:
-            raise ValueError(f"estimator(s) {', '.join(unknown)} not in this run; run's: "
+            raise UsageError(f"estimator(s) {', '.join(unknown)} not in this run; run's: "
                              f"{', '.join(dict.fromkeys(rows['estimator']))}")
         rows = rows[rows["estimator"].isin(estimators)]
     estimates, skipped = load_estimates(run_dir, rows)
@@ -71,7 +72,7 @@ def plot_trial(run_dir: str | Path, trial: str, dataset: str | None = None, metr
                 estimates.pop(r["estimator"])
                 skipped[r["estimator"]] = "cannot observe heading"
         if not estimates:
-            raise ValueError(f"no estimator of this run observes heading on {dataset}/{trial}: "
+            raise UsageError(f"no estimator of this run observes heading on {dataset}/{trial}: "
                              f"'{metric}' is n/a (try inclination or total_aligned)")
     manifest = read_manifest(run_dir)
     root = data_root or manifest.get("config", {}).get("data_root")

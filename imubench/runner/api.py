@@ -15,6 +15,7 @@ from typing import Any, Callable
 
 import pandas as pd
 
+from ..core.errors import UsageError
 from ..datasets.base import get_dataset
 from ..estimators.base import estimator_class
 from .execute import cached_row, failed_row
@@ -52,11 +53,11 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
     try:
         data = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
-        raise ValueError(f"{path}: cannot read parameter file: {exc}") from exc
+        raise UsageError(f"{path}: cannot read parameter file: {exc}") from exc
     if isinstance(data, dict) and isinstance(data.get("params"), dict):
         data = data["params"]
     if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
-        raise ValueError(f"{path}: expected {{\"estimator\": {{\"param\": value}}}}")
+        raise UsageError(f"{path}: expected {{\"estimator\": {{\"param\": value}}}}")
     return {k.lower(): v for k, v in data.items()}
 
 
@@ -114,11 +115,11 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
     and the reason in ``error``; the run goes on.
     """
     if config.executor not in EXECUTORS:
-        raise ValueError(f"unknown executor '{config.executor}'; valid executors: {', '.join(EXECUTORS)}")
+        raise UsageError(f"unknown executor '{config.executor}'; valid executors: {', '.join(EXECUTORS)}")
     jobs = plan_jobs(config.estimators, config.datasets, config.trials, config.data_root, config.params,
                      config.timeout, config.save_estimates, [tuple(c) for c in config.transforms] or None)
     if not jobs:
-        raise ValueError(f"no trials selected: datasets {config.datasets}, trials {config.trials!r}")
+        raise UsageError(f"no trials selected: datasets {config.datasets}, trials {config.trials!r}")
     run_dir = Path(out) if out else Path(results_dir) / _run_id(config)
     run_dir.mkdir(parents=True, exist_ok=True)
     # With --no-cache nothing is read from the shared cache, but finished jobs still land in a

@@ -15,6 +15,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Callable, Iterator
 
+from ..core.errors import UsageError
 from .execute import failed_row, run_jobs
 from .plan import Job
 
@@ -104,5 +105,5 @@ _IMPL: dict[str, Callable[..., Iterator[Rows]]] = {"serial": _serial, "process":
 def execute(executor: str, groups: list[list[Job]], context: dict, **options: Any) -> Iterator[Rows]:
     """Yield the rows of each group as it finishes (in completion order)."""
     if executor not in _IMPL:
-        raise ValueError(f"unknown executor '{executor}'; valid executors: {', '.join(EXECUTORS)}")
+        raise UsageError(f"unknown executor '{executor}'; valid executors: {', '.join(EXECUTORS)}")
     return _IMPL[executor](groups, context, **options)

@@ -6,6 +6,7 @@ import json
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from ..core.errors import UsageError
 from ..core.names import canonical_name
 from ..datasets.base import get_dataset, parse_dataset_spec
 from ..estimators.base import estimator_class
@@ -108,7 +109,7 @@ def parse_set_options(options: tuple[str, ...] | list[str]) -> dict[str, dict[st
         lhs, eq, rhs = opt.partition("=")
         est, dot, param = lhs.partition(".")
         if not (eq and dot and est and param):
-            raise ValueError(f"--set expects ESTIMATOR.PARAM=VALUE, got {opt!r}")
+            raise UsageError(f"--set expects ESTIMATOR.PARAM=VALUE, got {opt!r}")
         out.setdefault(canonical_name(est), {})[param.strip()] = _parse_value(rhs)
     return out
 
@@ -138,7 +139,7 @@ def plan_jobs(estimators: list[str | EstimatorSpec], datasets: list[str], trials
             specs.append(EstimatorSpec.make(e, params.get(canonical_name(e))))
     unknown_params = set(params) - {s.name for s in specs}
     if unknown_params:
-        raise ValueError(f"parameters given for estimator(s) not in the run: {', '.join(sorted(unknown_params))}")
+        raise UsageError(f"parameters given for estimator(s) not in the run: {', '.join(sorted(unknown_params))}")
     refs: list[TrialRef] = []
     root = str(data_root) if data_root else None
     for ds in datasets:

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from ..report.stats import bootstrap_ci
 from ..report.tables import format_mean_ci
@@ -33,11 +34,11 @@ def parse_vary(text: str) -> tuple[str, list[str]]:
     name, eq, values = text.partition("=")
     name = name.strip()
     if not eq or not values.strip():
-        raise ValueError(f"--vary expects NAME=V1,V2,…[UNIT], got {text!r}")
+        raise UsageError(f"--vary expects NAME=V1,V2,…[UNIT], got {text!r}")
     parts = [v.strip() for v in values.split(",") if v.strip()]
     matches = [_NUM.match(p) for p in parts]
     if not all(matches):
-        raise ValueError(f"--vary {text!r}: values must be numbers (with an optional unit)")
+        raise UsageError(f"--vary {text!r}: values must be numbers (with an optional unit)")
     unit = matches[-1].group(2)
     specs = [f"{name}={m.group(1)}{m.group(2) or unit}" for m in matches]
     for s in specs:
@@ -118,7 +119,7 @@ def sweep(estimators: list[str] | str, datasets: list[str] | str, vary: str, met
     Writes ``sweep.csv`` (summary), ``sweep.json`` and ``sweep_<metric>.png`` into the run directory.
     """
     if metric not in METRICS:
-        raise ValueError(f"unknown metric '{metric}'; valid metrics: {', '.join(METRICS)}")
+        raise UsageError(f"unknown metric '{metric}'; valid metrics: {', '.join(METRICS)}")
     name, specs = parse_vary(vary)
     base = list(base or [])
     for b in base:

@@ -4,6 +4,7 @@ from __future__ import annotations
 import datetime as _dt
 from typing import Any, Callable, Mapping, Sequence
 
+from ..core.errors import UsageError
 from .. import __version__
 from ..datasets import load_dataset
 from ..estimators.base import estimator_class
@@ -27,7 +28,7 @@ def tune(estimator: str, datasets: Sequence[str], grid: Sequence[str] | Mapping[
             (skipped if cls.tags.uses_mag and tr.mag is None else loaded).append(tr)
     if not loaded:
         why = f" ({len(skipped)} trials without magnetometer left out)" if skipped else ""
-        raise ValueError(f"no trials in {', '.join(datasets)} to tune '{estimator}' on{why}")
+        raise UsageError(f"no trials in {', '.join(datasets)} to tune '{estimator}' on{why}")
     res = grid_search(estimator, loaded, axes, metric=metric, fixed=fixed, progress=progress)
     res.meta.update({
         "datasets": list(datasets), "trial_glob": trials, "skipped_no_mag": [t.key for t in skipped],

@@ -15,6 +15,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from ..core.errors import UsageError
+
 __all__ = ["parse_axis", "parse_grid", "expand", "parse_value"]
 
 
@@ -47,21 +49,21 @@ def parse_axis(spec: str) -> tuple[str, list[Any]]:
     name, sep, body = spec.partition("=")
     name = name.strip()
     if not sep or not name or not body.strip():
-        raise ValueError(f"grid axis {spec!r}: expected NAME=START:STOP:COUNT or NAME=V1,V2,...")
+        raise UsageError(f"grid axis {spec!r}: expected NAME=START:STOP:COUNT or NAME=V1,V2,...")
     if ":" in body:
         parts = [p.strip() for p in body.split(":")]
         log = len(parts) == 4 and parts[3].lower() == "log"
         if len(parts) not in (3, 4) or (len(parts) == 4 and not log):
-            raise ValueError(f"grid axis {spec!r}: a range is START:STOP:COUNT or START:STOP:COUNT:log")
+            raise UsageError(f"grid axis {spec!r}: a range is START:STOP:COUNT or START:STOP:COUNT:log")
         try:
             start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
         except ValueError:
-            raise ValueError(f"grid axis {spec!r}: START, STOP must be numbers and COUNT an integer") from None
+            raise UsageError(f"grid axis {spec!r}: START, STOP must be numbers and COUNT an integer") from None
         if count < 1:
-            raise ValueError(f"grid axis {spec!r}: COUNT must be >= 1")
+            raise UsageError(f"grid axis {spec!r}: COUNT must be >= 1")
         if log:
             if not (start > 0 and stop > 0):
-                raise ValueError(f"grid axis {spec!r}: a log range needs START, STOP > 0")
+                raise UsageError(f"grid axis {spec!r}: a log range needs START, STOP > 0")
             vals = np.geomspace(start, stop, count)
         else:
             vals = np.linspace(start, stop, count)
@@ -69,7 +71,7 @@ def parse_axis(spec: str) -> tuple[str, list[Any]]:
     vals = [parse_value(v) for v in body.split(",") if v.strip()]
     vals = [_round(v) if isinstance(v, float) else v for v in vals]
     if not vals:
-        raise ValueError(f"grid axis {spec!r}: no values")
+        raise UsageError(f"grid axis {spec!r}: no values")
     return name, vals
 
 
@@ -79,10 +81,10 @@ def parse_grid(specs: Iterable[str]) -> dict[str, list[Any]]:
     for spec in specs:
         name, vals = parse_axis(spec)
         if name in axes:
-            raise ValueError(f"grid axis '{name}' given twice")
+            raise UsageError(f"grid axis '{name}' given twice")
         axes[name] = vals
     if not axes:
-        raise ValueError("empty grid: give at least one --grid NAME=...")
+        raise UsageError("empty grid: give at least one --grid NAME=...")
     return axes
 
 

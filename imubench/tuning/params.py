@@ -19,6 +19,7 @@ import os
 from pathlib import Path
 from typing import Any, Mapping
 
+from ..core.errors import UsageError
 from ..estimators.base import canonical_name, estimator_class
 
 __all__ = ["FORMAT", "load_params", "save_params", "validate_params"]
@@ -29,16 +30,16 @@ FORMAT = "imubench-params/1"
 def validate_params(params: Mapping[str, Mapping[str, Any]], source: str = "parameters") -> dict[str, dict[str, Any]]:
     """Check estimator and parameter names against the registry; canonical names out."""
     if not isinstance(params, Mapping):
-        raise ValueError(f"{source}: expected a mapping of estimator name to parameters, got {type(params).__name__}")
+        raise UsageError(f"{source}: expected a mapping of estimator name to parameters, got {type(params).__name__}")
     out: dict[str, dict[str, Any]] = {}
     for name, p in params.items():
         cls = estimator_class(name)  # UnknownNameError lists the valid names
         if not isinstance(p, Mapping):
-            raise ValueError(f"{source}: parameters of '{name}' must be a mapping, got {type(p).__name__}")
+            raise UsageError(f"{source}: parameters of '{name}' must be a mapping, got {type(p).__name__}")
         try:
             cls.check_param_names(p, name)
         except ValueError as exc:
-            raise ValueError(f"{source}: {exc}") from None
+            raise UsageError(f"{source}: {exc}") from None
         out[canonical_name(name)] = dict(p)
     return out
 
@@ -55,10 +56,10 @@ def load_params(path: str | os.PathLike) -> dict[str, dict[str, Any]]:
     except FileNotFoundError:
         raise FileNotFoundError(f"parameter file not found: {p}") from None
     except json.JSONDecodeError as exc:
-        raise ValueError(f"{p}: not valid JSON ({exc})") from None
+        raise UsageError(f"{p}: not valid JSON ({exc})") from None
     if isinstance(doc, dict) and "params" in doc and "format" in doc:
         if doc["format"] != FORMAT:
-            raise ValueError(f"{p}: unsupported format {doc['format']!r} (this imubench reads {FORMAT!r})")
+            raise UsageError(f"{p}: unsupported format {doc['format']!r} (this imubench reads {FORMAT!r})")
         doc = doc["params"]
     return validate_params(doc, str(p))
 

@@ -20,6 +20,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from ..core.errors import UsageError
 from ..core.metrics import METRICS, evaluate
 from ..core.trial import Trial
 from ..estimators.base import get_estimator
@@ -96,7 +97,7 @@ class TuneResult:
             return [_nanargmin(self.errors[:, j, self._m]) for j in range(n)]
         if strategy == "loto":
             return [_nanargmin(self.mean_over_trials(exclude=j)) if n > 1 else None for j in range(n)]
-        raise ValueError(f"unknown strategy {strategy!r}; strategies: {', '.join(STRATEGIES)}")
+        raise UsageError(f"unknown strategy {strategy!r}; strategies: {', '.join(STRATEGIES)}")
 
     def setting(self, index: int | None) -> dict[str, Any]:
         return dict(self.settings[index]) if index is not None else {}
@@ -105,7 +106,7 @@ class TuneResult:
         """The TAGP setting with the fixed parameters: what ``--save`` writes."""
         idx = self.choice("tagp")[0]
         if idx is None:
-            raise ValueError(f"{self.estimator}: every grid setting failed; nothing to save")
+            raise UsageError(f"{self.estimator}: every grid setting failed; nothing to save")
         return {**self.fixed, **self.settings[idx]}
 
     def table(self, strategy: str) -> list[dict[str, Any]]:
@@ -189,16 +190,16 @@ def grid_search(estimator: str, trials: Sequence[Trial], axes: Mapping[str, Sequ
     axes = {k: list(v) for k, v in axes.items()}
     overlap = set(axes) & set(fixed)
     if overlap:
-        raise ValueError(f"parameter(s) both fixed and on the grid: {', '.join(sorted(overlap))}")
+        raise UsageError(f"parameter(s) both fixed and on the grid: {', '.join(sorted(overlap))}")
     est.check_param_names(axes, est.name)
     if not trials:
-        raise ValueError("no trials to tune on")
+        raise UsageError("no trials to tune on")
     metrics = reported_metrics(est, trials)
     metric = metric or metrics[0]
     if metric not in METRICS:
-        raise ValueError(f"unknown metric {metric!r}; metrics: {', '.join(METRICS)}")
+        raise UsageError(f"unknown metric {metric!r}; metrics: {', '.join(METRICS)}")
     if METRICS[metric].needs_heading and not (est.tags.estimates_heading and all(t.heading_valid for t in trials)):
-        raise ValueError(f"metric '{metric}' needs a heading, but estimator '{est.name}' does not estimate one or "
+        raise UsageError(f"metric '{metric}' needs a heading, but estimator '{est.name}' does not estimate one or "
                          f"a trial's reference has none; use inclination or total_aligned")
     if metric not in metrics:
         metrics = (metric,) + metrics
