@@ -91,15 +91,18 @@ def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, los
     if not model or not datasets:
         raise click.UsageError("--model and --datasets are required (or use --reproduce CHECKPOINT)")
 
-    cfg = TrainConfig(model=model, datasets=datasets, out=out, data_root=data_root, trials=trials, exclude=exclude, epochs=epochs, loss=loss,
-                      batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, weight_decay=weight_decay,
-                      grad_clip=grad_clip, device=device, seed=seed, threads=threads, val_fraction=val_fraction,
-                      val_trials=val_trials, stride=stride, windows_per_epoch=windows_per_epoch, val_stride=val_stride,
-                      seq_len=seq_len, tbptt=tbptt, warmup=warmup, init_from_reference=init_from_reference,
-                      burn_in=burn_in,
-                      sequences_per_epoch=sequences_per_epoch, synthetic=synthetic, net=_net_options(net),
-                      resume=resume, progress=not quiet, lr_find=lr_find,
-                      command=shlex.join(command_line(ctx)))
+    try:  # TrainConfig checks the options: what it rejects is a usage error
+        cfg = TrainConfig(model=model, datasets=datasets, out=out, data_root=data_root, trials=trials, exclude=exclude, epochs=epochs, loss=loss,
+                          batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, weight_decay=weight_decay,
+                          grad_clip=grad_clip, device=device, seed=seed, threads=threads, val_fraction=val_fraction,
+                          val_trials=val_trials, stride=stride, windows_per_epoch=windows_per_epoch, val_stride=val_stride,
+                          seq_len=seq_len, tbptt=tbptt, warmup=warmup, init_from_reference=init_from_reference,
+                          burn_in=burn_in,
+                          sequences_per_epoch=sequences_per_epoch, synthetic=synthetic, net=_net_options(net),
+                          resume=resume, progress=not quiet, lr_find=lr_find,
+                          command=shlex.join(command_line(ctx)))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from exc
     try:
         result = train(cfg, log=lambda s: err_console.print(s, highlight=False, soft_wrap=True))
     except CheckpointError as exc:
