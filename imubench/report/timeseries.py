@@ -11,9 +11,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..core.errors import UsageError
 from ..core.metrics import METRICS
+from ..runner.rundir import estimate_path, read_bool, read_manifest, read_metrics
 from .plots import colour_map, timeseries_plot
-from .tables import _bool
 
 __all__ = ["plot_trial", "load_estimates"]
 
@@ -22,7 +23,7 @@ def load_estimates(run_dir: Path, rows: pd.DataFrame) -> tuple[dict[str, np.ndar
     """{label: (N, 4) quaternions} for the rows that have a saved estimate; {label: reason} else."""
     found, missing = {}, {}
     for _, r in rows.iterrows():
-        path = run_dir / "estimates" / str(r["dataset"]) / str(r["trial"]) / f"{r['job_id']}.npz"
+        path = estimate_path(run_dir, r["dataset"], r["trial"], r["job_id"])
         if r["status"] != "ok":
             missing[r["estimator"]] = "failed"
         elif not path.is_file():
@@ -39,10 +40,9 @@ def plot_trial(run_dir: str | Path, trial: str, dataset: str | None = None, metr
     """Write the error-over-time figure of one trial; returns its path
     (default ``RUN_DIR/timeseries_<dataset>_<trial>_<metric>.<fmt>``)."""
     from ..datasets.base import get_dataset
-    from ..runner.store import read_manifest, read_metrics
 
     if metric not in METRICS:
-        raise ValueError(f"unknown metric '{metric}'; valid metrics: {', '.join(METRICS)}")
+        raise UsageError(f"unknown metric '{metric}'; valid metrics: {', '.join(METRICS)}")
     run_dir = Path(run_dir)
     df = read_metrics(run_dir)
     rows = df[df["trial"] == trial]
@@ -50,16 +50,16 @@ def plot_trial(run_dir: str | Path, trial: str, dataset: str | None = None, metr
         rows = rows[rows["dataset"] == dataset]
     if rows.empty:
         names = sorted(set(df["trial"]))
-        raise ValueError(f"trial '{trial}' is not in {run_dir} (trials: {', '.join(names[:20])}"
+        raise UsageError(f"trial '{trial}' is not in {run_dir} (trials: {', '.join(names[:20])}"
                          f"{' …' if len(names) > 20 else ''})")
     datasets = sorted(set(rows["dataset"]))
     if len(datasets) > 1:
-        raise ValueError(f"trial '{trial}' is in several datasets ({', '.join(datasets)}): pass --dataset")
+        raise UsageError(f"trial '{trial}' is in several datasets ({', '.join(datasets)}): pass --dataset")
     dataset = datasets[0]
     if estimators:
         unknown = [e for e in estimators if e not in set(rows["estimator"])]
         if unknown:
-            raise ValueError(f"estimator(s) {', '.join(unknown)} not in this run; run's: "
+            raise UsageError(f"estimator(s) {', '.join(unknown)} not in this run; run's: "
                              f"{', '.join(dict.fromkeys(rows['estimator']))}")
         rows = rows[rows["estimator"].isin(estimators)]
     estimates, skipped = load_estimates(run_dir, rows)
@@ -68,11 +68,11 @@ def plot_trial(run_dir: str | Path, trial: str, dataset: str | None = None, metr
                                 f"`imubench run ... --save-estimates`")
     if METRICS[metric].needs_heading:
         for _, r in rows.iterrows():
-            if r["estimator"] in estimates and not (_bool(r.get("estimates_heading")) and _bool(r.get("heading_valid", True))):
+            if r["estimator"] in estimates and not (read_bool(r.get("estimates_heading")) and read_bool(r.get("heading_valid", True))):
                 estimates.pop(r["estimator"])
                 skipped[r["estimator"]] = "cannot observe heading"
         if not estimates:
-            raise ValueError(f"no estimator of this run observes heading on {dataset}/{trial}: "
+            raise UsageError(f"no estimator of this run observes heading on {dataset}/{trial}: "
                              f"'{metric}' is n/a (try inclination or total_aligned)")
     manifest = read_manifest(run_dir)
     root = data_root or manifest.get("config", {}).get("data_root")
@@ -82,7 +82,7 @@ def plot_trial(run_dir: str | Path, trial: str, dataset: str | None = None, metr
             estimates.pop(label)
             skipped[label] = f"estimate has {q.shape[0]} samples, trial has {tr.n} (data changed?)"
     rmse = {r["estimator"]: float(r[metric]) for _, r in rows.iterrows() if r["estimator"] in estimates}
-    seen = {r["estimator"] for _, r in rows.iterrows() if _bool(r.get("seen_in_training"))}
+    seen = {r["estimator"] for _, r in rows.iterrows() if read_bool(r.get("seen_in_training"))}
     colours = colour_map(df["estimator"].unique())
     out = Path(out) if out else run_dir / f"timeseries_{dataset}_{trial}_{metric}.{fmt}"
     return timeseries_plot(tr, estimates, metric, out, rmse=rmse, colours=colours,

@@ -28,16 +28,17 @@ from fractions import Fraction
 import numpy as np
 from scipy.signal import resample_poly
 
-from ..core import quat as Q
-from ..core.constants import STANDARD_GRAVITY
-from ..core.trial import Trial
+from .core import quat as Q
+from .core.constants import STANDARD_GRAVITY
+from .core.errors import UsageError
+from .core.trial import Trial
 
 __all__ = ["parse_transform", "apply_transforms", "TRANSFORMS", "TransformError", "resample"]
 
 GRAVITY = STANDARD_GRAVITY  # the unit 'g', m/s²
 
 
-class TransformError(ValueError):
+class TransformError(UsageError):
     """A transform spec that cannot be parsed or applied to this trial."""
 
 
