@@ -39,6 +39,13 @@ def synthetic_trials():
     return load_dataset("synthetic")
 
 
+@pytest.fixture(scope="session")
+def short_trial():
+    """20 s at 50 Hz of slow rotation without linear acceleration (5 s rest first)."""
+    from imubench.datasets.synthetic import TrialSpec, generate_trial
+    return generate_trial(TrialSpec("short", 50.0, 20.0, 30.0, (0.05, 0.3), 0.0, ("test",)), 1)
+
+
 @pytest.fixture(autouse=True, scope="session")
 def _isolated_cache(tmp_path_factory):
     """Keep the result cache of the test session out of the user's home."""

@@ -1,4 +1,5 @@
-"""Fixtures for the learned-estimator tests: one torch thread, tiny networks, short synthetic trials."""
+"""Fixtures for the learned-estimator tests: one torch thread, tiny networks, a moving synthetic trial
+(short_trial is shared, in tests/conftest.py)."""
 from __future__ import annotations
 
 import numpy as np
@@ -17,12 +18,6 @@ TINY = {
     "gru": dict(hidden=8, layers=2),
     "grucf": dict(hidden=6),
 }
-
-
-@pytest.fixture(scope="session")
-def short_trial():
-    """20 s at 50 Hz of slow rotation without linear acceleration (5 s rest first)."""
-    return generate_trial(TrialSpec("short", 50.0, 20.0, 30.0, (0.05, 0.3), 0.0, ("test",)), 1)
 
 
 @pytest.fixture(scope="session")
