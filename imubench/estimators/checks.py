@@ -263,19 +263,42 @@ def check_params(est: Estimator) -> None:
     assert not missing, f"param_help does not document: {', '.join(sorted(missing))}"
     assert est.clone().get_params() == params, "clone() does not reproduce get_params()"
     assert isinstance(est.tags, EstimatorTags), f"tags is {type(est.tags).__name__}, not EstimatorTags"
-    assert est.tags.causal or est.tags.lookahead_samples >= 0
+    look = est.tags.lookahead_samples
+    assert isinstance(look, int) and look >= 0, f"lookahead_samples is {look!r}, not a count of samples >= 0"
+    assert not (est.tags.causal and look), f"tagged causal with lookahead_samples = {look} (causal means 0)"
     assert isinstance(type(est).tuning, str) and type(est).tuning, "tuning (how the defaults were chosen) is empty"
 
 
+def _grid_settings(est: Estimator, trial: Trial) -> list[dict[str, Any]]:
+    """Two settings for ``check_estimate_grid``: the first float parameter whose value × 0.8
+    changes ``estimate()`` on ``trial``, and the estimator as is; ``[{}, {}]`` when no float
+    parameter changes it (or there is none)."""
+    base = est.estimate(trial)
+    for k, v in est.get_params().items():
+        if type(v) is float and math.isfinite(v) and v != 0.0:
+            setting = {k: 0.8 * v}
+            if not np.array_equal(est.clone(**setting).estimate(trial), base):
+                return [setting, {}]
+    return [{}, {}]
+
+
 def check_estimate_grid(est: Estimator) -> None:
-    """``estimate_grid`` over two trials and two settings equals the single estimates."""
+    """``estimate_grid`` over two trials and two settings (one parameter changed, and none)
+    gives in row p what ``clone(**settings[p]).estimate()`` gives, so different settings give
+    different rows."""
     trials = [motion_trial(mag=True), rotation_trial()]
-    out = est.estimate_grid(trials, [{}, {}])
+    settings = _grid_settings(est, trials[0])
+    out = est.estimate_grid(trials, settings)
     for tr, q in zip(trials, out):
-        single = est.estimate(tr)
-        assert q.shape == (2, tr.n, 4), f"estimate_grid shape {q.shape}"
-        d = np.max(np.abs(q - single[None]))
-        assert d <= 1e-12, f"estimate_grid differs from estimate by {d:.2e} on {tr.name}"
+        assert q.shape == (len(settings), tr.n, 4), f"estimate_grid shape {q.shape}"
+        singles = [est.clone(**s).estimate(tr) for s in settings]
+        if not np.array_equal(singles[0], singles[1]):
+            assert not np.array_equal(q[0], q[1]), \
+                f"estimate_grid gives one row for the settings {settings} on {tr.name}: per-setting parameters ignored"
+        for p, (setting, single) in enumerate(zip(settings, singles)):
+            d = np.max(np.abs(q[p] - single))
+            assert d <= 1e-12, \
+                f"estimate_grid row {p} ({setting or 'as is'}) differs from estimate by {d:.2e} on {tr.name}"
 
 
 def check_causal(est: Estimator) -> None:

@@ -64,6 +64,29 @@ class _GridMismatch(_Base):
         return [np.stack([Q.identity(x.n)] * len(params)) for x in sensors]
 
 
+class _WithGain(_Base):
+    """Accelerometer tilt turned by a heading of ``gain`` rad: a parameter that changes the output."""
+
+    param_help = {"gain": "heading added to the tilt, rad"}
+
+    def __init__(self, gain: float = 1.0):
+        self.gain = gain
+
+    def _estimate(self, s):
+        return Q.mul(Q.from_heading(np.full(s.n, self.gain)), tilt_from_acc(s.acc))
+
+
+class _IgnoresSettings(_WithGain):
+    """A grid kernel that runs every setting with the estimator's own parameters."""
+
+    def _estimate_grid(self, sensors, params):
+        return [np.stack([self._estimate(x)] * len(params)) for x in sensors]
+
+
+class _CausalWithLookahead(_Base):
+    tags = EstimatorTags(causal=True, lookahead_samples=5)
+
+
 class _Frozen(_Base):
     def _estimate(self, s):
         return Q.identity(s.n)
@@ -94,12 +117,13 @@ class _Peeks(_Base):
         return Q.mul(Q.from_heading(np.full(s.n, s.gyr[-1, 0])), tilt_from_acc(s.acc))
 
 
+#: check -> the broken estimators it must reject
 BROKEN = {
-    "check_output_contract": _NotUnit, "check_params": _Undocumented, "check_deterministic": _Random,
-    "check_input_not_mutated": _Mutating, "check_degenerate_samples": _NaNOnZeroAcc,
-    "check_estimate_grid": _GridMismatch, "check_static_tilt": _Frozen, "check_zero_gyro": _HoldsOnZeroGyro,
-    "check_rotation_tracked": _Base, "check_heading_north": _HeadingLess9D, "check_mag_required": _AcceptsMissingMag,
-    "check_causal": _Peeks,
+    "check_output_contract": [_NotUnit], "check_params": [_Undocumented, _CausalWithLookahead],
+    "check_deterministic": [_Random], "check_input_not_mutated": [_Mutating],
+    "check_degenerate_samples": [_NaNOnZeroAcc], "check_estimate_grid": [_GridMismatch, _IgnoresSettings],
+    "check_static_tilt": [_Frozen], "check_zero_gyro": [_HoldsOnZeroGyro], "check_rotation_tracked": [_Base],
+    "check_heading_north": [_HeadingLess9D], "check_mag_required": [_AcceptsMissingMag], "check_causal": [_Peeks],
 }
 
 
@@ -107,11 +131,24 @@ def test_every_check_has_a_broken_estimator():
     assert set(BROKEN) == {c.name for c in K.CHECKS}
 
 
-@pytest.mark.parametrize("check", sorted(BROKEN))
-def test_each_check_rejects_its_broken_estimator(check):
+@pytest.mark.parametrize("check, broken", [pytest.param(c, b, id=f"{c}-{b.__name__}")
+                                           for c in sorted(BROKEN) for b in BROKEN[c]])
+def test_each_check_rejects_its_broken_estimator(check, broken):
     func = next(c.func for c in K.CHECKS if c.name == check)
     with pytest.raises(AssertionError):
-        func(BROKEN[check]())
+        func(broken())
+
+
+def test_the_new_broken_estimators_fail_for_their_defect():
+    """Unbroken, they pass; broken, the check names the defect."""
+    K.check_params(_Base())
+    K.check_estimate_grid(_WithGain())
+    with pytest.raises(AssertionError, match="tagged causal with lookahead_samples = 5"):
+        K.check_params(_CausalWithLookahead())
+    with pytest.raises(AssertionError, match="per-setting parameters ignored"):
+        K.check_estimate_grid(_IgnoresSettings())
+    assert K._grid_settings(_WithGain(), K.motion_trial()) == [{"gain": 0.8}, {}]
+    assert K._grid_settings(_Base(), K.motion_trial()) == [{}, {}]
 
 
 def test_zero_gyro_defect_is_caught_only_by_the_zero_gyro_check():
