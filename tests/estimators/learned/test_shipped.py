@@ -4,11 +4,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from imubench.datasets import get_dataset
+from imubench.datasets.config import dataset_entry
 from imubench.estimators import get_estimator
 from imubench.estimators.learned.checkpoint import read_checkpoint
 from imubench.estimators.learned.models import shipped_weights
 
-BROAD_TEST = {"09", "10", "14", "24", "27", "31", "32", "33", "34", "36"}
+#: the paper's BROAD test trials by number, from the catalogue (datasets.toml, split broad:test)
+BROAD_TEST = sorted(dataset_entry("broad")["splits"]["test"])
 ARCHS = ["modela", "modelb", "modelc", "gru", "grucf"]
 
 
@@ -21,7 +24,8 @@ def test_shipped_checkpoint_metadata(arch):
     assert meta["arch"] == arch and meta["train_trials"] and meta["val_trials"]
     seen = set(meta["train_trials"]) | set(meta["val_trials"])
     assert set(meta["train_trials"]).isdisjoint(meta["val_trials"])
-    leaked = {k for k in seen if k.startswith("broad/") and k.split("/", 1)[1][:2] in BROAD_TEST}
+    assert len(BROAD_TEST) == 16, f"the catalogue's broad:test lists {len(BROAD_TEST)} trials, the paper 16"
+    leaked = {k for k in seen if k.startswith("broad/") and int(k.split("/", 1)[1][:2]) in BROAD_TEST}
     assert not leaked, f"{arch} saw BROAD test trials: {leaked}"
     assert np.isfinite(meta["val_incl_deg"]) and meta["training_seconds"] > 0
     assert meta["code_version"]["source_sha256"]
@@ -34,3 +38,16 @@ def test_shipped_estimator_runs(arch, moving_trial):
     assert q.shape == (moving_trial.n, 4) and np.all(np.isfinite(q))
     assert "broad/01_undisturbed_slow_rotation_A" in est.seen_trials() or "broad/02_undisturbed_slow_rotation_B" in est.seen_trials()
     assert not est.saw_trial("broad/09_undisturbed_fast_rotation_with_breaks_B")
+
+
+@pytest.mark.parametrize("number", BROAD_TEST)
+def test_shipped_estimators_never_saw_a_broad_test_trial(number, shared_data):
+    """By the estimators' own ``saw_trial`` (what the runner asks), for each trial of broad:test
+    present locally; an absent one skips (the metadata test covers it by number)."""
+    broad = get_dataset("broad", shared_data)
+    names = [n for n in broad.trials("test") if broad.trial_number(n) == number]
+    if not names:
+        pytest.skip(f"BROAD test trial {number:02d} is not in {broad.path}: its name is unknown here")
+    for arch in ARCHS:
+        est = get_estimator(arch, **({} if arch == "grucf" else {"device": "cpu"}))
+        assert not est.saw_trial(f"broad/{names[0]}"), f"{arch} was trained or validated on broad/{names[0]}"
