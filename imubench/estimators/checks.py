@@ -291,7 +291,8 @@ def check_estimate_grid(est: Estimator) -> None:
     out = est.estimate_grid(trials, settings)
     for tr, q in zip(trials, out):
         assert q.shape == (len(settings), tr.n, 4), f"estimate_grid shape {q.shape}"
-        singles = [est.clone(**s).estimate(tr) for s in settings]
+        as_is = est.estimate(tr)
+        singles = [est.clone(**s).estimate(tr) if s else as_is for s in settings]
         if not np.array_equal(singles[0], singles[1]):
             assert not np.array_equal(q[0], q[1]), \
                 f"estimate_grid gives one row for the settings {settings} on {tr.name}: per-setting parameters ignored"
