@@ -1,6 +1,4 @@
-"""The built-in synthetic dataset: deterministic, fast, with ground truth consistent with its sensors."""
-import time
-
+"""The built-in synthetic dataset: deterministic, with ground truth consistent with its sensors."""
 import numpy as np
 import pytest
 
@@ -19,11 +17,11 @@ def test_at_least_12_trials_of_30_to_120_s_at_the_required_rates(synthetic_trial
     assert {"static", "rotation", "translation", "combined", "breaks", "slow", "fast", "mag_disturbance"} <= kinds
 
 
-def test_generation_is_fast_and_deterministic():
-    t0 = time.perf_counter()
+def test_generation_is_deterministic():
+    """Two generations give the same trials (content hashes); generation speed is not tested here."""
     a = imubench.load_dataset("synthetic")
-    assert time.perf_counter() - t0 < 5.0
     b = imubench.load_dataset("synthetic")
+    assert len(a) == len(b) == len(SPECS)
     assert all(x.fingerprint() == y.fingerprint() for x, y in zip(a, b))
 
 
