@@ -160,11 +160,13 @@ def test_cf_with_zero_time_constant_follows_the_accelerometer(trial):
 
 
 def test_cf9d_heading_only_from_magnetometer(trial):
-    """With τ = ∞ the 9D CF's inclination is the 6D CF's: the magnetometer never tilts it."""
-    a = get_estimator("cf", tau=2.0).estimate(trial)
-    b = get_estimator("cf9d", tau=2.0, tau_mag=0.5).estimate(trial)
+    """With the same tilt time constant (τ = 2 s), the 9D CF's inclination is the 6D CF's
+    whatever its heading time constant τ_mag (0.05, 0.5, 50 s): the magnetometer never tilts it."""
     from imubench.core.metrics import error_angles
-    assert np.max(error_angles(a, b)["inclination"]) < 1e-9
+    a = get_estimator("cf", tau=2.0).estimate(trial)
+    for tau_mag in (0.05, 0.5, 50.0):
+        b = get_estimator("cf9d", tau=2.0, tau_mag=tau_mag).estimate(trial)
+        assert np.max(error_angles(a, b)["inclination"]) < 1e-9, f"tau_mag = {tau_mag} s"
 
 
 def test_vqf_adapters_are_enu():
