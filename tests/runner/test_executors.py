@@ -14,13 +14,16 @@ import numpy as np
 from imubench.estimators import Estimator, EstimatorTags
 
 class Crash(Estimator):
-    """Kills its worker process on the combined_100hz trial (a segfault stand-in)."""
+    """Kills its worker process on the trial named CRASH_ON (a segfault stand-in)."""
+    CRASH_ON = "combined_100hz"
     tags = EstimatorTags(family="baseline")
     def __init__(self):
         pass
-    def _estimate(self, s):
-        if s.n == 9000:
+    def estimate(self, trial):  # the trial's name, which _estimate's sensors do not carry
+        if trial.name == self.CRASH_ON:
             os._exit(13)
+        return super().estimate(trial)
+    def _estimate(self, s):
         return np.tile([1.0, 0, 0, 0], (s.n, 1))
 '''
 
