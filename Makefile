@@ -1,11 +1,11 @@
-# Two entry points: `make demo` and `make test`. Both create .venv if missing and install
+# Entry points: `make demo`, `make test` and `make lint`. All create .venv if missing and install
 # the package with the pinned set-up in constraints.txt (torch 2.13.0, CPU).
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test setup bench clean browser latex
+.PHONY: demo test lint setup bench clean browser latex
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 -q
+
+# ruff with the rules and import order of pyproject.toml [tool.ruff]
+lint: $(STAMP)
+	$(BIN)/ruff check .
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks
