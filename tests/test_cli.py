@@ -105,8 +105,8 @@ def test_entry_point_plugins_appear(tmp_path, make_plugin):
                        "imubench.datasets": {"plugin-mini": "imubench_testplugin:Mini"}})
     env["COLUMNS"] = "250"
     code = ("import imubench; print(imubench.list_estimators()); print(imubench.list_datasets());"
-            "df = imubench.run('plugin-identity', 'plugin-mini', executor='serial', out=%r);"
-            "print(df['status'].tolist())" % str(tmp_path / "out"))
+            "df = imubench.run('plugin-identity', 'plugin-mini', executor='serial', out={!r});"
+            "print(df['status'].tolist())".format(str(tmp_path / "out")))
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert res.returncode == 0, res.stderr
     lines = res.stdout.strip().splitlines()

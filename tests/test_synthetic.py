@@ -22,7 +22,7 @@ def test_generation_is_deterministic():
     a = imubench.load_dataset("synthetic")
     b = imubench.load_dataset("synthetic")
     assert len(a) == len(b) == len(SPECS)
-    assert all(x.fingerprint() == y.fingerprint() for x, y in zip(a, b))
+    assert all(x.fingerprint() == y.fingerprint() for x, y in zip(a, b, strict=True))
 
 
 @pytest.mark.parametrize("index", range(len(SPECS)))

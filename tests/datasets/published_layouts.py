@@ -36,7 +36,7 @@ class Motion:
     def n(self):
         return len(self.t)
 
-    def take(self, idx) -> "Motion":
+    def take(self, idx) -> Motion:
         return Motion(self.t[idx], self.q[idx], self.gyr[idx], self.acc[idx], self.mag[idx])
 
 
@@ -143,7 +143,7 @@ SASSARI_UNITS = ("AP1", "AP2", "SH1", "SH2", "XS1", "XS2")
 def sassari_mounts() -> dict[str, np.ndarray]:
     """Unit -> board rotations (each unit sits differently on the board)."""
     axes = [(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0), (0, 1, 1), (1, 0, 1)]
-    return {u: rotation(ax, 15.0 + 30 * i) for i, (u, ax) in enumerate(zip(SASSARI_UNITS, axes))}
+    return {u: rotation(ax, 15.0 + 30 * i) for i, (u, ax) in enumerate(zip(SASSARI_UNITS, axes, strict=True))}
 
 
 def write_sassari(root: Path, stem: str, board: Motion) -> tuple[Path, dict[str, Motion]]:
@@ -182,12 +182,12 @@ def write_oxiod(root: Path, category: str, folder: str, k: int, m: Motion, b_vic
     imu = np.column_stack([time, eul, m.gyr, down, user, m.mag])
     lines = []
     for row in imu:
-        lines.append("%.2E," % row[0] + ",".join("%.9g" % v for v in row[1:]))
+        lines.append(f"{row[0]:.2E}," + ",".join(f"{v:.9g}" for v in row[1:]))
     (syn / f"imu{k}.csv").write_text("\n".join(lines) + "\n")
     q_obj = Q.mul(m.q, Q.conj(b_vicon))
     pos = np.column_stack([np.sin(m.t), np.cos(m.t), np.full(m.n, 1.2)])
     vi = np.column_stack([time, 12978 + np.arange(m.n), pos, q_obj[:, 1:], q_obj[:, :1]])
-    lines = ["%.2E,%d," % (r[0], r[1]) + ",".join("%.9g" % v for v in r[2:]) for r in vi]
+    lines = [f"{r[0]:.2E},{int(r[1])}," + ",".join(f"{v:.9g}" for v in r[2:]) for r in vi]
     (syn / f"vi{k}.csv").write_text("\n".join(lines) + "\n")
     return syn / f"imu{k}.csv", syn / f"vi{k}.csv"
 
@@ -229,7 +229,8 @@ def write_ronin(root: Path, group: str, name: str, m: Motion, start_frame: int =
         p["tango_pos"] = np.zeros((m.n, 3))
         p["tango_ori"] = tango
         p["ekf_ori"] = m.q
-    (d / "info.json").write_text(json.dumps({"device": "asus4", "start_frame": start_frame, "imu_init_gyro_bias": [0, 0, 0],
+    (d / "info.json").write_text(json.dumps({"device": "asus4", "start_frame": start_frame,
+                                             "imu_init_gyro_bias": [0, 0, 0],
                                              "imu_acce_bias": [0, 0, 0], "imu_acce_scale": [1, 1, 1]}))
     return d / "data.hdf5"
 
@@ -252,7 +253,8 @@ def _ns(t):
 def write_imu0(seq: Path, m: Motion) -> Path:
     path = seq / "mav0" / "imu0" / "data.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
-    rows = [f"{ns},{','.join('%.17g' % v for v in np.r_[g, a])}" for ns, g, a in zip(_ns(m.t), m.gyr, m.acc)]
+    rows = [f"{ns},{','.join(f'{v:.17g}' for v in np.r_[g, a])}"
+            for ns, g, a in zip(_ns(m.t), m.gyr, m.acc, strict=True)]
     path.write_text(IMU_HEADER + "\n" + "\n".join(rows) + "\n")
     return path
 
@@ -260,7 +262,8 @@ def write_imu0(seq: Path, m: Motion) -> Path:
 def write_euroc_gt(seq: Path, m: Motion) -> Path:
     path = seq / "mav0" / "state_groundtruth_estimate0" / "data.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
-    rows = [f"{ns}," + ",".join("%.17g" % v for v in np.r_[np.zeros(3), q, np.zeros(9)]) for ns, q in zip(_ns(m.t), m.q)]
+    rows = [f"{ns}," + ",".join(f"{v:.17g}" for v in np.r_[np.zeros(3), q, np.zeros(9)])
+            for ns, q in zip(_ns(m.t), m.q, strict=True)]
     path.write_text(EUROC_GT_HEADER + "\n" + "\n".join(rows) + "\n")
     return path
 
@@ -268,6 +271,6 @@ def write_euroc_gt(seq: Path, m: Motion) -> Path:
 def write_tumvi_mocap(seq: Path, m: Motion) -> Path:
     path = seq / "mav0" / "mocap0" / "data.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
-    rows = [f"{ns}," + ",".join("%.17g" % v for v in np.r_[np.ones(3), q]) for ns, q in zip(_ns(m.t), m.q)]
+    rows = [f"{ns}," + ",".join(f"{v:.17g}" for v in np.r_[np.ones(3), q]) for ns, q in zip(_ns(m.t), m.q, strict=True)]
     path.write_text(TUMVI_MOCAP_HEADER + "\n" + "\n".join(rows) + "\n")
     return path

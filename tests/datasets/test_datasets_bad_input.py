@@ -4,6 +4,7 @@ import json
 
 import h5py
 import numpy as np
+import published_layouts as L
 import pytest
 from click.testing import CliRunner
 
@@ -12,8 +13,6 @@ from imubench.core.names import UnknownNameError
 from imubench.core.trial import TrialValidationError
 from imubench.datasets import DataNotFoundError, get_dataset, load_dataset
 from imubench.datasets.common import DatasetFormatError
-
-import published_layouts as L
 
 STEM = "07_undisturbed_fast_rotation_B"
 
@@ -81,7 +80,8 @@ def test_corrupted_truncated_and_empty_mat(tmp_path, m):
     path = L.write_broad(tmp_path / "broad", STEM, m, 100.0, "mat")
     data = path.read_bytes()
     path.write_bytes(data[: len(data) // 3])
-    with pytest.raises(DatasetFormatError, match=rf"{STEM}\.mat: field '(file|imu_\w+|opt_quat|movement|sampling_rate)'"):
+    with pytest.raises(DatasetFormatError,
+                       match=rf"{STEM}\.mat: field '(file|imu_\w+|opt_quat|movement|sampling_rate)'"):
         load_broad(tmp_path, "mat")
     path.write_bytes(b"MATLAB 5.0 MAT-file" + bytes(range(256)) * 4)
     with pytest.raises(DatasetFormatError, match=rf"{STEM}\.mat: field"):
@@ -261,7 +261,8 @@ def test_verify_exits_1_when_a_trial_cannot_be_loaded(tmp_path, m):
     repo_file(tmp_path, m, "TStick_Test08_Trial3")
     bad = repo_file(tmp_path, m, "TStick_Test09_Trial1")
     edit_line(bad, 10, lambda s: "x" + s)
-    res = CliRunner().invoke(main, ["datasets", "verify", "repoimu", "--data-root", str(tmp_path)], env={"COLUMNS": "250"})
+    res = CliRunner().invoke(main, ["datasets", "verify", "repoimu", "--data-root", str(tmp_path)],
+                             env={"COLUMNS": "250"})
     assert res.exit_code == 1, res.output
     out = " ".join(res.output.split())
     assert "1 trial(s) failed: TStick_Test09_Trial1" in out and "not a number" in out
@@ -269,7 +270,8 @@ def test_verify_exits_1_when_a_trial_cannot_be_loaded(tmp_path, m):
 
 def test_verify_flags_a_modified_published_file(tmp_path, m):
     repo_file(tmp_path, m, "TStick_Test02_Trial1")          # same path as a published file, other bytes
-    res = CliRunner().invoke(main, ["datasets", "verify", "repoimu", "--data-root", str(tmp_path)], env={"COLUMNS": "250"})
+    res = CliRunner().invoke(main, ["datasets", "verify", "repoimu", "--data-root", str(tmp_path)],
+                             env={"COLUMNS": "250"})
     assert res.exit_code == 1 and "differs from the published" in " ".join(res.output.split())
     res = CliRunner().invoke(main, ["datasets", "verify", "repoimu", "--data-root", str(tmp_path), "--no-checksums"])
     assert res.exit_code == 0, res.output

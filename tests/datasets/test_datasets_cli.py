@@ -1,9 +1,8 @@
 """`imubench datasets list` and `info` on fixture data roots."""
+import published_layouts as L
 from click.testing import CliRunner
 
 from imubench.cli import main
-
-import published_layouts as L
 
 WIDE = {"COLUMNS": "250"}
 

@@ -9,15 +9,22 @@ import zipfile
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
+import published_layouts as L
 import pytest
 from click.testing import CliRunner
 
 from imubench.cli import main
 from imubench.datasets import get_dataset
-from imubench.datasets.fetch import (ChecksumError, Download, FetchError, FetchUnavailableError, UnsafeArchiveError,
-                                     download, extract_archive, fetch_dataset)
-
-import published_layouts as L
+from imubench.datasets.fetch import (
+    ChecksumError,
+    Download,
+    FetchError,
+    FetchUnavailableError,
+    UnsafeArchiveError,
+    download,
+    extract_archive,
+    fetch_dataset,
+)
 
 
 class Server:
@@ -193,13 +200,16 @@ def zip_symlink():
 
 OK = ("ok.txt", b"fine", zipfile.ZIP_DEFLATED)
 MALICIOUS = {
-    "zip-parent-escape": (lambda: zip_bytes([OK, ("data/../../evil.txt", b"x", zipfile.ZIP_DEFLATED)]), r"'\.\.' escapes"),
+    "zip-parent-escape": (lambda: zip_bytes([OK, ("data/../../evil.txt", b"x", zipfile.ZIP_DEFLATED)]),
+                          r"'\.\.' escapes"),
     "zip-absolute": (lambda: zip_bytes([OK, ("/tmp/evil.txt", b"x", zipfile.ZIP_DEFLATED)]), r"absolute path"),
     "zip-symlink": (lambda: zip_bytes([OK, zip_symlink()]), r"is a symlink"),
     "zip-bomb": (lambda: zip_bytes([OK, ("zeros.bin", bytes(30 * 2**20), zipfile.ZIP_BZIP2)]), r"expands \d+:1"),
-    "tar-symlink": (lambda: tar_bytes([(tinfo("ok.txt", size=4), b"fine"), (tinfo("l", tarfile.SYMTYPE, link="/etc/passwd"), None)]),
+    "tar-symlink": (lambda: tar_bytes([(tinfo("ok.txt", size=4), b"fine"),
+                                       (tinfo("l", tarfile.SYMTYPE, link="/etc/passwd"), None)]),
                     r"is a symlink"),
-    "tar-hardlink": (lambda: tar_bytes([(tinfo("ok.txt", size=4), b"fine"), (tinfo("h", tarfile.LNKTYPE, link="ok.txt"), None)]),
+    "tar-hardlink": (lambda: tar_bytes([(tinfo("ok.txt", size=4), b"fine"),
+                                        (tinfo("h", tarfile.LNKTYPE, link="ok.txt"), None)]),
                      r"is a hard link"),
     "tar-device": (lambda: tar_bytes([(tinfo("ok.txt", size=4), b"fine"), (tinfo("dev", tarfile.CHRTYPE), None)]),
                    r"is a device file"),
@@ -222,7 +232,8 @@ def test_malicious_archive_is_refused_before_anything_is_written(tmp_path, case)
 
 def test_absurd_total_size_and_member_count_are_refused(tmp_path):
     archive = tmp_path / "a.zip"
-    archive.write_bytes(zip_bytes([("a.bin", bytes(1000), zipfile.ZIP_STORED), ("b.bin", bytes(1000), zipfile.ZIP_STORED)]))
+    archive.write_bytes(zip_bytes([("a.bin", bytes(1000), zipfile.ZIP_STORED),
+                                   ("b.bin", bytes(1000), zipfile.ZIP_STORED)]))
     with pytest.raises(UnsafeArchiveError, match=r"unpacks to more than 1500 bytes"):
         extract_archive(archive, tmp_path / "t", max_total_bytes=1500)
     with pytest.raises(UnsafeArchiveError, match=r"2 members \(limit 1\)"):

@@ -2,14 +2,13 @@
 the recovered trial must match the synthetic truth (time, units, frames, quaternion order)."""
 
 import numpy as np
+import published_layouts as L
 import pytest
 
 from imubench.core import quat as Q
 from imubench.core.metrics import error_angles
 from imubench.datasets import get_dataset
 from imubench.datasets.align import estimate_body_alignment, kabsch
-
-import published_layouts as L
 
 
 def angle_deg(a, b):

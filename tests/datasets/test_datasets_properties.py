@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import published_layouts as L
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -13,8 +14,6 @@ from imubench.core import quat as Q
 from imubench.core.trial import TrialValidationError
 from imubench.datasets import get_dataset
 from imubench.datasets.common import DatasetFormatError
-
-import published_layouts as L
 
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 CORRUPTIONS = ("truncate", "garbage", "delete_cell", "blank_cell", "dup_row", "swap_rows", "drop_header")

@@ -121,7 +121,8 @@ def test_repoimu_splits_and_verify_findings(repo, shared_data):
     s = repo.splits()
     assert "TStick_Test06_Trial1" in s["train"] and "TStick_Test06_Trial2" in s["test"] and len(s["train"]) == 11
     assert "TStick_Test01_Static" in repo.with_options(include_static=True).splits()["train"]
-    assert all(repo.trial_number(n) <= 13 for n in s["train"]) and not set(s["pendulum"]) & (set(s["train"]) | set(s["test"]))
+    assert all(repo.trial_number(n) <= 13 for n in s["train"])
+    assert not set(s["pendulum"]) & (set(s["train"]) | set(s["test"]))
     res = CliRunner().invoke(main, ["datasets", "verify", "repoimu", "--data-root", str(shared_data),
                                     "--trials", "TStick_Test05_Trial3,Pendulum_Test03_Trial1_Segment_2,TStick_Test02*"],
                              env={"COLUMNS": "250"})

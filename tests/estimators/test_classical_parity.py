@@ -6,11 +6,11 @@ import pytest
 
 from imubench.core import quat as Q
 from imubench.core.trial import Trial
+from imubench.datasets.synthetic import SEED, SPECS, generate_trial
 from imubench.estimators import get_estimator
 from imubench.estimators.classical import conventions as C
 from imubench.estimators.classical import ekf as ekf_mod
 from imubench.estimators.classical._common import quat_from_acc_mag, sample_periods
-from imubench.datasets.synthetic import SPECS, SEED, generate_trial
 from imubench.estimators.floors import tilt_from_acc
 
 PARITY_TOL = 1e-9

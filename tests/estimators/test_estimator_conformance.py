@@ -173,7 +173,7 @@ def test_check_trials_are_consistent():
     # a 6D trial really has no magnetometer, the degenerate one has exact zeros
     assert K.motion_trial(mag=False).mag is None
     d = K.degenerate_trial()
-    assert np.any(np.all(d.acc == 0, axis=1)) and np.any(np.all(d.mag == 0, axis=1)) and np.any(np.all(d.gyr == 0, axis=1))
+    assert all(np.any(np.all(x == 0, axis=1)) for x in (d.acc, d.mag, d.gyr))
 
 
 def test_expected_failures_name_real_checks():
@@ -207,7 +207,8 @@ def test_unknown_parameter_names_are_all_reported_by_every_entry_point():
              lambda: EstimatorSpec.make("madgwick", {"gamma": 1, "zeta": 2}),
              lambda: validate_params({"madgwick": {"gamma": 1, "zeta": 2}}, source="p.json")]
     for call in calls:
-        with pytest.raises(ValueError, match=r"estimator 'madgwick' has no parameters 'gamma', 'zeta'; parameters: beta"):
+        with pytest.raises(ValueError,
+                           match=r"estimator 'madgwick' has no parameters 'gamma', 'zeta'; parameters: beta"):
             call()
     with pytest.raises(ValueError, match=r"^p\.json: "):
         validate_params({"madgwick": {"gamma": 1}}, source="p.json")

@@ -1,7 +1,6 @@
 """A small real run shared by the report tests (synthetic trials, estimates saved)."""
 from __future__ import annotations
 
-
 import pandas as pd
 import pytest
 

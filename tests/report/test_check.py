@@ -47,7 +47,8 @@ def test_deliberate_regression_fails_the_check(tilted, tmp_path):
     assert res.exit_code == 0 and "baseline written" in res.output
     data = read_baseline(base)
     assert set(data["cells"]["synthetic"]) == set(TRIALS.split(","))
-    assert set(data["cells"]["synthetic"]["combined_100hz"]["gyro"]) == {"inclination", "total_aligned", "total_yawfree"}
+    assert set(data["cells"]["synthetic"]["combined_100hz"]["gyro"]) == {"inclination", "total_aligned",
+                                                                         "total_yawfree"}
     res = runner.invoke(main, ["check", str(good), "--baseline", str(base)])
     assert res.exit_code == 0 and "check passed" in res.output and "0 regression" in res.output
 
@@ -89,7 +90,8 @@ def test_improvements_missing_and_new_cells(metrics, run_dir):
     extra = metrics.copy()
     extra.loc[extra.estimator == "acc", "estimator"] = "acc2"
     r = check_run(extra, base)
-    assert {("missing", "*", "acc"), ("new", "*", "acc2")} <= {(x.kind, x.trial, x.estimator) for x in r.findings.itertuples()}
+    found = {(x.kind, x.trial, x.estimator) for x in r.findings.itertuples()}
+    assert {("missing", "*", "acc"), ("new", "*", "acc2")} <= found
 
 
 def test_absent_dataset_is_a_note_and_update_keeps_it(metrics, run_dir):
@@ -108,7 +110,8 @@ def test_learned_estimators_are_not_recorded(metrics):
     base = make_baseline(df)
     assert base["excluded_estimators"] == ["madgwick"]
     assert all("madgwick" not in per for per in base["cells"]["synthetic"].values())
-    assert "madgwick" in {e for per in make_baseline(df, include_learned=True)["cells"]["synthetic"].values() for e in per}
+    cells = make_baseline(df, include_learned=True)["cells"]["synthetic"]
+    assert "madgwick" in {e for per in cells.values() for e in per}
     assert check_run(df, base).count("new") == 0
 
 

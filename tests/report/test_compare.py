@@ -62,7 +62,8 @@ def test_match_by_name_pairs_default_and_tuned(tmp_path):
     b = imubench.run(estimators="madgwick", datasets="synthetic", trials="combined_100hz", executor="serial",
                      out=tmp_path / "b", cache=False, params={"madgwick": {"beta": 0.05}})
     (c,) = compare_runs(a, b, match="name")
-    assert c.columns == ["madgwick"] and "matched by estimator name: madgwick: madgwick → madgwick(beta=0.05)" in c.notes
+    assert c.columns == ["madgwick"]
+    assert "matched by estimator name: madgwick: madgwick → madgwick(beta=0.05)" in c.notes
     assert c.delta[0, 0] == pytest.approx(b["inclination"].iloc[0] - a["inclination"].iloc[0])
     res = CliRunner().invoke(main, ["report", "--compare", str(tmp_path / "a"), str(tmp_path / "b"), "--match", "name"])
     assert res.exit_code == 0 and "→" in res.output

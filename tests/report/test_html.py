@@ -68,7 +68,8 @@ def test_report_content(report):
     man = json.loads((run / "manifest.json").read_text())
     page = _parse(text)
     assert "imubench report: run" in page.all_text and man["environment"]["git_commit"] in page.all_text
-    assert " ".join(man["command"]) in page.all_text and "numpy " + man["environment"]["packages"]["numpy"] in page.all_text
+    assert " ".join(man["command"]) in page.all_text
+    assert "numpy " + man["environment"]["packages"]["numpy"] in page.all_text
     est = next(t for t in page.tables if t["class"] == "estimators")
     row = next(r for r in est["rows"] if r[0] == "madgwick9d")
     assert row[1:4] == ["classical", "9D", "yes"]

@@ -78,7 +78,8 @@ def test_plot_command_trial_and_formats(run_dir, tmp_path):
     png = run_dir / "timeseries_synthetic_rotation_with_breaks_100hz_inclination.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     svg = tmp_path / "h.svg"
-    res = runner.invoke(main, ["plot", str(run_dir), "--trial", "combined_100hz", "--metric", "heading", "-o", str(svg)])
+    res = runner.invoke(main, ["plot", str(run_dir), "--trial", "combined_100hz", "--metric", "heading",
+                               "-o", str(svg)])
     assert res.exit_code == 0, res.output
     text = svg.read_text()
     assert "madgwick9d (RMSE" in text and "cannot observe heading" in text

@@ -105,7 +105,8 @@ def test_heading_metrics_only_for_9d(metrics):
     (t,) = build_tables(metrics, "heading")
     i = t.rows.index("combined_100hz")
     assert t.cell_text(i, t.columns.index("madgwick")) == "n/a"
-    assert t.cell_text(i, t.columns.index("madgwick9d")) == f"{_value(metrics, 'combined_100hz', 'madgwick9d', 'heading'):.2f}"
+    want = _value(metrics, "combined_100hz", "madgwick9d", "heading")
+    assert t.cell_text(i, t.columns.index("madgwick9d")) == f"{want:.2f}"
     assert np.isnan(t.averages()[t.columns.index("gyro")]) and "n/a: the metric needs heading" in " ".join(t.notes)
 
 
@@ -128,7 +129,8 @@ def test_seen_in_training_dagger_footnote_and_unseen_average(leaky_run):
     unseen = df[(df.estimator == "madgwick") & ~df.seen_in_training]["inclination"].mean()
     assert t.averages(exclude_seen=True)[j] == pytest.approx(unseen)
     assert "madgwick (2 of 5 trials)" in " ".join(t.notes)
-    assert "Average, unseen trials" in render([t], "markdown") and "average_unseen" in json.loads(render([t], "json"))[0]
+    assert "Average, unseen trials" in render([t], "markdown")
+    assert "average_unseen" in json.loads(render([t], "json"))[0]
 
 
 def test_lookahead_and_gains_statements():
@@ -137,7 +139,8 @@ def test_lookahead_and_gains_statements():
                  seen_in_training=False, causal=c, lookahead_samples=la, tuning=tu, family=fam, fs=100.0, params="{}")
             for i in range(2)
             for e, n, c, la, tu, fam in (("net", "net", False, 50, "trained", "learned"),
-                                         ("madgwick(beta=0.05)", "madgwick", True, 0, "reference defaults", "classical"))]
+                                         ("madgwick(beta=0.05)", "madgwick", True, 0, "reference defaults",
+                                          "classical"))]
     (t,) = build_tables(pd.DataFrame(rows), "inclination")
     assert t.lookahead_text("net") == "50 (0.5 s)" and t.lookahead_text("madgwick(beta=0.05)") == "0 (causal)"
     assert t.tuning_text("madgwick(beta=0.05)") == "set for this run: beta=0.05 (class default: reference defaults)"

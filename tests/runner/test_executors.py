@@ -42,7 +42,8 @@ def test_external_dask_scheduler_matches_serial(tmp_path):
 
 
 def test_crashed_worker_fails_only_its_trial(tmp_path, monkeypatch, make_plugin):
-    env = make_plugin("imubench_crashplugin", CRASH_PLUGIN, {"imubench.estimators": {"t-crash": "imubench_crashplugin:Crash"}})
+    env = make_plugin("imubench_crashplugin", CRASH_PLUGIN,
+                      {"imubench.estimators": {"t-crash": "imubench_crashplugin:Crash"}})
     monkeypatch.setenv("PYTHONPATH", env["PYTHONPATH"])
     monkeypatch.syspath_prepend(str(make_plugin.site))
     register_estimator("t-crash", "imubench_crashplugin:Crash")
@@ -51,7 +52,7 @@ def test_crashed_worker_fails_only_its_trial(tmp_path, monkeypatch, make_plugin)
                           out=tmp_path / "r", cache=False)
     finally:
         _REGISTRY.pop("t-crash", None)
-    by_trial = dict(zip(df["trial"], df["status"]))
+    by_trial = dict(zip(df["trial"], df["status"], strict=True))
     assert by_trial["combined_100hz"] == "failed"
     assert "worker lost" in df.loc[df.trial == "combined_100hz", "error"].iloc[0]
     assert len(df) == 4 and (df["status"] == "ok").sum() == 3  # the others were retried in a fresh pool

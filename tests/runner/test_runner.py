@@ -7,7 +7,7 @@ import pytest
 
 import imubench
 from imubench.core.metrics import METRICS
-from imubench.estimators.base import Estimator, EstimatorTags, _REGISTRY, register_estimator
+from imubench.estimators.base import _REGISTRY, Estimator, EstimatorTags, register_estimator
 from imubench.runner.plan import parse_set_options, plan_jobs
 
 FAST = "static_tilted_100hz,slow_rotation_50hz,fast_rotation_200hz"
@@ -90,9 +90,9 @@ def test_cache_second_run_computes_nothing_and_param_change_recomputes_only_it(t
 def test_failures_are_isolated(tmp_path, broken_estimators):
     df = imubench.run(estimators=broken_estimators + ["madgwick"], datasets="synthetic", trials="static_tilted_100hz",
                       executor="serial", out=tmp_path / "f")
-    status = dict(zip(df["estimator"], df["status"]))
+    status = dict(zip(df["estimator"], df["status"], strict=True))
     assert status == {"t-raises": "failed", "t-nans": "failed", "t-nonunit": "failed", "madgwick": "ok"}
-    err = dict(zip(df["estimator"], df["error"]))
+    err = dict(zip(df["estimator"], df["error"], strict=True))
     assert "boom" in err["t-raises"] and "non-finite" in err["t-nans"] and "unit-norm" in err["t-nonunit"]
     assert df.loc[df.status == "failed", "inclination"].isna().all()
 

@@ -12,7 +12,8 @@ TRIALS = "slow_rotation_100hz,combined_100hz,rotation_with_breaks_100hz"
 
 def test_sweep_cli_table_plot_and_manifest(tmp_path):
     out = tmp_path / "sw"
-    res = CliRunner().invoke(main, ["sweep", "-e", "madgwick,gyro", "-d", "synthetic", "-t", TRIALS, "--set", "madgwick.beta=0.05",
+    res = CliRunner().invoke(main, ["sweep", "-e", "madgwick,gyro", "-d", "synthetic", "-t", TRIALS,
+                                    "--set", "madgwick.beta=0.05",
                                     "--vary", "gyro_bias=0,2deg/s", "--out", str(out), "--executor", "serial"])
     assert res.exit_code == 0, res.output
     summary = pd.read_csv(out / "sweep.csv")
@@ -20,13 +21,15 @@ def test_sweep_cli_table_plot_and_manifest(tmp_path):
     gyro = summary[summary.estimator == "gyro"].set_index("vary")["mean"]
     assert gyro["gyro_bias=2deg/s"] > gyro["gyro_bias=0deg/s"] + 1.0  # 2°/s of bias drifts the floor
     assert (summary["ci_low"] <= summary["mean"]).all() and (summary["mean"] <= summary["ci_high"]).all()
-    assert (out / "sweep_inclination.png").stat().st_size > 1000 and "gyro_bias=2deg/s" in (out / "sweep.md").read_text()
+    assert (out / "sweep_inclination.png").stat().st_size > 1000
+    assert "gyro_bias=2deg/s" in (out / "sweep.md").read_text()
     jobs = pd.read_csv(out / "metrics.csv")
     assert len(jobs) == 12 and set(jobs["transform"]) == {"gyro_bias=0deg/s", "gyro_bias=2deg/s"}
     man = json.loads((out / "manifest.json").read_text())
     assert man["config"]["transforms"] == [["gyro_bias=0deg/s"], ["gyro_bias=2deg/s"]]
     m = summary.loc[(summary.estimator == "madgwick(beta=0.05)") & (summary.vary == "gyro_bias=0deg/s"), "mean"].iloc[0]
-    plain = jobs[(jobs.estimator == "madgwick(beta=0.05)") & (jobs["transform"] == "gyro_bias=0deg/s")]["inclination"].mean()
+    plain = jobs[(jobs.estimator == "madgwick(beta=0.05)")
+                 & (jobs["transform"] == "gyro_bias=0deg/s")]["inclination"].mean()
     assert np.isclose(m, plain)
 
 

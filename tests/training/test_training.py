@@ -121,7 +121,8 @@ def test_cli_train_and_errors(tmp_path):
     assert meta["config"]["filters"] == 4 and "--net window=20" in meta["training"]["command"]
     bad = runner.invoke(main, args[:-2] + ["--out", str(out), "--resume", "--lr", "0.1"])
     assert bad.exit_code == 2 and "other settings" in bad.output
-    assert runner.invoke(main, ["train", "--model", "modeld", "--datasets", "synthetic", "--out", str(out)]).exit_code == 2
+    unknown = runner.invoke(main, ["train", "--model", "modeld", "--datasets", "synthetic", "--out", str(out)])
+    assert unknown.exit_code == 2
 
 
 def test_burn_in_states_equal_running_the_prefix(tmp_path):
@@ -143,7 +144,7 @@ def test_burn_in_states_equal_running_the_prefix(tmp_path):
         with torch.no_grad():
             init = net.double().initial_state(acc[:, 0])
             ref = init if s == t0 else net(acc[:, :s - t0], gyr[:, :s - t0], dt[:, :s - t0])[1]
-        for got, want in zip(states, ref):
+        for got, want in zip(states, ref, strict=True):
             np.testing.assert_allclose(got[j], want[0].numpy(), rtol=1e-4, atol=1e-5)
         net.float()
     res = train(_cfg(tmp_path, "bi", model="grucf", net=dict(hidden=4), epochs=1, seq_len=40, warmup=5, burn_in=True,

@@ -8,14 +8,22 @@ import pytest
 from click.testing import CliRunner
 
 from imubench.cli import main
+from imubench.core.fastmetrics import FAST_METRICS, grid_metrics
 from imubench.core.metrics import evaluate
 from imubench.core.names import UnknownNameError
 from imubench.datasets.synthetic import SEED, SPECS, generate_trial
 from imubench.estimators import get_estimator
 from imubench.runner.api import load_params_file
-from imubench.tuning import (STRATEGIES, TuneResult, expand, grid_search, load_params, parse_axis, parse_grid,
-                             save_params)
-from imubench.core.fastmetrics import FAST_METRICS, grid_metrics
+from imubench.tuning import (
+    STRATEGIES,
+    TuneResult,
+    expand,
+    grid_search,
+    load_params,
+    parse_axis,
+    parse_grid,
+    save_params,
+)
 
 
 def synthetic(name: str, n: int | None = None):
@@ -28,7 +36,8 @@ def synthetic(name: str, n: int | None = None):
 
 @pytest.fixture(scope="module")
 def trials():
-    return [synthetic("slow_rotation_100hz", 2500), synthetic("combined_100hz", 2500), synthetic("fast_rotation_200hz", 3000)]
+    return [synthetic("slow_rotation_100hz", 2500), synthetic("combined_100hz", 2500),
+            synthetic("fast_rotation_200hz", 3000)]
 
 
 # -- grid ------------------------------------------------------------------------------------

@@ -12,8 +12,14 @@ from imubench.core import quat as Q
 from imubench.core.metrics import evaluate
 from imubench.estimators import get_estimator, list_estimators
 from imubench.estimators.learned.checkpoint import save_checkpoint
-from imubench.estimators.learned.models import (GatedCFEstimator, GRUEstimator, ModelAEstimator, ModelBEstimator,
-                                                ModelCEstimator, TrialKeySet)
+from imubench.estimators.learned.models import (
+    GatedCFEstimator,
+    GRUEstimator,
+    ModelAEstimator,
+    ModelBEstimator,
+    ModelCEstimator,
+    TrialKeySet,
+)
 from imubench.estimators.learned.networks import build_network
 
 ESTS = {"modela": ModelAEstimator, "modelb": ModelBEstimator, "modelc": ModelCEstimator, "gru": GRUEstimator,

@@ -36,7 +36,8 @@ def test_shipped_estimator_runs(arch, moving_trial):
     est = get_estimator(arch, **({} if arch == "grucf" else {"device": "cpu"}))
     q = est.estimate(moving_trial)
     assert q.shape == (moving_trial.n, 4) and np.all(np.isfinite(q))
-    assert "broad/01_undisturbed_slow_rotation_A" in est.seen_trials() or "broad/02_undisturbed_slow_rotation_B" in est.seen_trials()
+    seen = est.seen_trials()
+    assert "broad/01_undisturbed_slow_rotation_A" in seen or "broad/02_undisturbed_slow_rotation_B" in seen
     assert not est.saw_trial("broad/09_undisturbed_fast_rotation_with_breaks_B")
 
 

@@ -41,5 +41,6 @@ def test_error_angles_match_metrics(random_quats):
     rng = np.random.default_rng(2)
     a, b = random_quats(rng, 100), random_quats(rng, 100)
     ref = error_angles(a, b)
-    np.testing.assert_allclose(TQ.inclination_angle(torch.tensor(a), torch.tensor(b)).numpy(), ref["inclination"], atol=1e-7)
+    np.testing.assert_allclose(TQ.inclination_angle(torch.tensor(a), torch.tensor(b)).numpy(), ref["inclination"],
+                               atol=1e-7)
     np.testing.assert_allclose(TQ.total_angle(torch.tensor(a), torch.tensor(b)).numpy(), ref["total"], atol=1e-7)

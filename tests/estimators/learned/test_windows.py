@@ -6,8 +6,14 @@ import pytest
 import torch
 
 from imubench.core import quat as Q
-from imubench.estimators.learned.windows import (interpolate_strided, pad_edges, strided_targets, window_indices,
-                                                 window_split, window_view)
+from imubench.estimators.learned.windows import (
+    interpolate_strided,
+    pad_edges,
+    strided_targets,
+    window_indices,
+    window_split,
+    window_view,
+)
 
 
 def test_window_split_default_is_49_past_50_ahead():
