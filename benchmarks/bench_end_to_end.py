@@ -65,8 +65,8 @@ def run(quick: bool = False) -> dict:
     root = data_root()
     ests = classical_estimators()
     if quick or root is None:
-        datasets, trials, extra = "synthetic", "static_tilted_100hz,slow_rotation_50hz", ["--data-root", "."]
-        ests = ests[:2]
+        datasets, trials, extra = "synthetic", "static_tilted_100hz", ["--data-root", "."]
+        ests = ests[:1]
     else:
         datasets, trials, extra = "broad,repoimu", None, ["--data-root", str(root)]
     base = ["-e", ",".join(ests), "-d", datasets, *extra] + (["-t", trials] if trials else [])

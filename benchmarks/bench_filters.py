@@ -77,8 +77,9 @@ def _vqf_runner(gyr, acc, mag, fs):
 def run(quick: bool = False) -> dict:
     gyr, acc, mag, fs, trials, src = _inputs(quick)
     repeats = 1 if quick else 5
-    n_fast = 20_000 if quick else 1_000_000          # our kernels and vqf
-    n_slow = 1_000 if quick else 20_000              # pure-Python references
+    n_fast = 5_000 if quick else 1_000_000           # our kernels and vqf
+    n_slow = 200 if quick else 20_000                # pure-Python references
+    warmup = 0 if quick else 1                       # quick: a smoke run, no timing claims
     reps = int(np.ceil(n_fast / len(gyr)))
     big = [np.ascontiguousarray(np.tile(a, (reps, 1))[:n_fast]) for a in (gyr, acc, mag)]
     fast_trial = _trial(*big, fs, n_fast)
@@ -99,7 +100,7 @@ def run(quick: bool = False) -> dict:
                 cands["ahrs"] = _ahrs_runner(AHRS_COUNTERPART[base], slow[0], slow[1], m, fs)
             if name == "madgwick":
                 cands["numpy loop"] = lambda: numpy_loop_madgwick(slow[0], slow[1], 1.0 / fs)
-            t = compare(cands, repeats=repeats if not quick else 1, warmup=1)
+            t = compare(cands, repeats=repeats, warmup=warmup)
             ours = n_fast / t["imubench"]["median_s"]
             vq = n_fast / t["vqf"]["median_s"]
             row = {"filter": name, "imubench M/s": ours / 1e6, "vqf (C++) M/s": vq / 1e6, "× vqf": ours / vq}
@@ -115,29 +116,29 @@ def run(quick: bool = False) -> dict:
         est = get_estimator(name)
         cands = {"imubench": lambda e=est: e.estimate(fast_trial),
                  "vqf": _vqf_runner(big[0], big[1], big[2] if name == "vqf9d" else None, fs)}
-        t = compare(cands, repeats=repeats if not quick else 1, warmup=1)
+        t = compare(cands, repeats=repeats, warmup=warmup)
         ours, vq = n_fast / t["imubench"]["median_s"], n_fast / t["vqf"]["median_s"]
         rows.append({"filter": name, "imubench M/s": ours / 1e6, "vqf (C++) M/s": vq / 1e6, "× vqf": ours / vq})
     # the EKF's filterpy path (same equations as the twin)
-    n_fp = 500 if quick else 5_000
+    n_fp = 100 if quick else 5_000
     fp_trial = _trial(*[a[:n_fp] for a in (gyr, acc, mag)], fs, n_fp)
     for name in ("ekf", "ekf9d"):
         twin, fp = get_estimator(name), get_estimator(name, backend="filterpy")
         t = compare({"twin": lambda e=twin: e.estimate(fast_trial), "filterpy": lambda e=fp: e.estimate(fp_trial)},
-                    repeats=1 if quick else 3, warmup=1)
+                    repeats=1 if quick else 3, warmup=warmup)
         tw, f = n_fast / t["twin"]["median_s"], n_fp / t["filterpy"]["median_s"]
         rows.append({"filter": f"{name} backend=filterpy", "imubench M/s": f / 1e6, "× twin": f / tw})
 
     # batched grid: 30 settings in one kernel call vs 30 calls
     grid_rows = []
-    for n_grid in ((2_000, 20_000) if quick else (2_000, 200_000)):
+    for n_grid in ((200, 1_000) if quick else (2_000, 200_000)):
         gtrial = _trial(*[a[:n_grid] for a in big], fs, n_grid)
         for name, axis in (("madgwick9d", "beta"), ("mahony9d", "kp"), ("ekf", "acc_noise")):
             est = get_estimator(name)
             settings = [{axis: v} for v in np.linspace(0.05, 1.5, 30)]
             t = compare({"one call": lambda e=est, g=gtrial, st=settings: e.estimate_grid([g], st),
                          "30 calls": lambda e=est, g=gtrial, st=settings: [e.clone(**x).estimate(g) for x in st]},
-                        repeats=1 if quick else 3, warmup=1)
+                        repeats=1 if quick else 3, warmup=warmup)
             upd = 30 * n_grid
             grid_rows.append({"filter": name, "settings": 30, "samples": n_grid,
                               "one call M updates/s": upd / t["one call"]["median_s"] / 1e6,

@@ -23,7 +23,7 @@ def _trial(quick: bool) -> tuple[Trial, str]:
         src = f"BROAD trial 09, first {n} samples at {tr.fs:.1f} Hz"
     else:
         tr = imubench.load_dataset("synthetic", trials="slow_rotation_100hz")[0]
-        n = 1000 if quick else tr.n
+        n = 300 if quick else tr.n
         src = f"synthetic slow_rotation_100hz, {n} samples"
     cut = slice(0, n)
     return tr.replace(t=tr.t[cut], gyr=tr.gyr[cut], acc=tr.acc[cut], mag=None if tr.mag is None else tr.mag[cut],
@@ -89,7 +89,7 @@ def run(quick: bool = False) -> dict:
             row["riann's own samples/s"] = tr.n / t["riann predict_sequence"]["median_s"]
             row["× riann"] = t["riann predict_sequence"]["median_s"] / sec
         rows.append(row)
-        compute = _one_output_s(est, tr, name, 5 if quick else 50)
+        compute = _one_output_s(est, tr, name, 2 if quick else 50)
         look = est.tags.lookahead_samples
         latency.append({"estimator": name, "compute per output (ms)": 1e3 * compute, "look-ahead (samples)": look,
                         "look-ahead (ms)": 1e3 * look / tr.fs,
