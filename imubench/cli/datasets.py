@@ -10,6 +10,7 @@ from ..datasets.catalog import dataset_info, dataset_rows, trial_rows
 from ..datasets.fetch import Download, FetchError, fetch_dataset
 from ..datasets.verify import verify_dataset
 from .common import EXIT_CHECK_FAILED, console, err_console, user_errors
+from ..report.terminal import print_table
 
 DATA_ROOT = click.option("--data-root", type=click.Path(file_okay=False), default=None,
                          help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")
@@ -24,7 +25,7 @@ def _list(data_root) -> None:
         present = "[green]yes[/]" if r["present"] else "[dim]no[/]"
         table.add_row(r["name"], present, "" if r["trials"] is None else str(r["trials"]), r["path"] or "",
                       r["description"] or (r["error"] or ""))
-    console.print(table)
+    print_table(console, table)
 
 
 @click.group("datasets", invoke_without_command=True)
@@ -87,7 +88,7 @@ def info_cmd(name, data_root, trials, no_trials) -> None:
         ref = f"{r['ref_coverage']:.0%} {r['ref_frame']}"
         table.add_row(num, r["name"], ", ".join(r["tags"]), str(r["n"]), f"{r['duration_s']:.1f}", rate,
                       r["sensors"], ref, ",".join(r["splits"]))
-    console.print(table)
+    print_table(console, table)
 
 
 @datasets_group.command("verify")
@@ -111,7 +112,7 @@ def verify_cmd(name, data_root, trials, show_all, no_checksums) -> None:
         status = f"[{STYLE[rep.worst]}]{'failed' if rep.failed else rep.worst}[/]"
         table.add_row(rep.name, status, "" if rep.n is None else str(rep.n),
                       "" if rep.duration_s is None else f"{rep.duration_s:.1f}", text)
-    console.print(table)
+    print_table(console, table)
     failed = [r.name for r in reports if r.failed]
     if failed:
         err_console.print(f"[bold red]{len(failed)} trial(s) failed:[/] {', '.join(failed)}", highlight=False)

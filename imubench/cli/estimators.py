@@ -6,6 +6,7 @@ from rich.table import Table
 
 from ..estimators.base import estimator_class, list_estimators
 from .common import console, user_errors
+from ..report.terminal import print_table
 
 
 @click.command("estimators")
@@ -30,7 +31,7 @@ def estimators_cmd(verbose: bool) -> None:
             params = ", ".join(f"{k}={v!r}" for k, v in defaults.items())
         table.add_row(name, t.family, "9D" if t.uses_mag else "6D", "yes" if t.estimates_heading else "no",
                       "yes" if t.causal else "no", str(t.lookahead_samples), params)
-    console.print(table)
+    print_table(console, table)
 
 
 def register(main: click.Group) -> None:

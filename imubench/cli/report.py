@@ -10,6 +10,7 @@ from ..core.metrics import METRICS
 from ..report import BY, FORMATS, build_tables, render, rich_tables, write_boxplots
 from ..runner.rundir import METRICS_CSV, read_metrics
 from .common import console, csv_list, user_errors
+from ..report.terminal import print_table
 
 EXTENSIONS = {".md": "markdown", ".markdown": "markdown", ".tex": "latex", ".csv": "csv", ".json": "json",
               ".txt": "terminal", ".html": "html", ".htm": "html"}
@@ -99,7 +100,7 @@ def report_cmd(run_dir, fmt, metric, by, tags, group_depth, output, stats, exclu
         pass
     elif fmt == "terminal" and not output:
         for t in rich_tables(tables):
-            console.print(t)
+            print_table(console, t)
         if stats:
             click.echo(_stats_text(tables, "terminal", exclude_seen))
     else:

@@ -14,6 +14,7 @@ from ..runner.api import load_params_file, run
 from ..runner.executors import EXECUTORS
 from ..runner.plan import parse_set_options
 from .common import EXIT_JOBS_FAILED, command_line, console, csv_list, err_console, user_errors
+from ..report.terminal import print_table
 
 
 @click.command("run")
@@ -79,7 +80,7 @@ def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, exe
     plots = write_boxplots(tables, run_dir)
     if not quiet:
         for t in rich_tables(tables):
-            console.print(t)
+            print_table(console, t)
     failed = df[df["status"] == "failed"]
     for _, r in failed.iterrows():
         err_console.print(f"[red]failed[/] {r['dataset']}/{r['trial']} {r['estimator']}: {r['error']}", highlight=False)

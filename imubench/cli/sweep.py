@@ -13,6 +13,7 @@ from ..runner.rundir import SWEEP_CSV, SWEEP_MD
 from ..runner.store import atomic_write_text
 from ..sweep import sweep
 from .common import command_line, console, csv_list, user_errors
+from ..report.terminal import print_table
 
 
 @click.command("sweep")
@@ -49,7 +50,7 @@ def sweep_cmd(estimators, datasets, vary, base, trials, data_root, set_, params_
         rt.add_row(idx, *[str(v) for v in row])
     if (res.summary["seen_in_training"] > 0).any():
         rt.caption = "† includes trials the estimator saw in training (or validation)"
-    console.print(rt)
+    print_table(console, rt)
     md = tabulate(table.reset_index().values.tolist(), headers=[res.name, *table.columns], tablefmt="github")
     atomic_write_text(res.run_dir / SWEEP_MD, md + "\n")
     failed = int(res.summary["failed"].sum())

@@ -9,6 +9,7 @@ from rich.table import Table
 
 from ..core.metrics import METRICS
 from .common import console, csv_list, err_console, user_errors
+from ..report.terminal import print_table
 
 
 def _fixed_params(estimator: str, items: tuple[str, ...]) -> dict:
@@ -67,7 +68,7 @@ def tune_cmd(estimator, datasets, grid, metric, set_, trials, data_root, save_pa
                    progress=lambda i, n, key: status.update(f"tuning {estimator}: trial {i}/{n} ({key})"))
     if not quiet:
         for s in STRATEGIES:
-            console.print(_table(STRATEGY_TITLES[s], res.table(s), res.metrics, res.metric))
+            print_table(console, _table(STRATEGY_TITLES[s], res.table(s), res.metrics, res.metric))
             console.print()
     summary = Table(title=f"{res.estimator}: {len(res.settings)} settings × {len(res.trials)} trials, "
                           f"selected by {res.metric} RMSE (deg), {res.elapsed_s:.1f} s", title_justify="left",
@@ -76,7 +77,7 @@ def tune_cmd(estimator, datasets, grid, metric, set_, trials, data_root, save_pa
         summary.add_column(col, justify="left" if col in ("strategy", "setting") else "right")
     for row in res.summary():
         summary.add_row(*[f"{v:.3f}" if isinstance(v, float) else str(v) for v in row.values()])
-    console.print(summary)
+    print_table(console, summary)
     if res.meta.get("skipped_no_mag"):
         err_console.print(f"note: {len(res.meta['skipped_no_mag'])} trials without magnetometer left out")
     if save_path:

@@ -3,11 +3,13 @@ from __future__ import annotations
 
 import csv
 import io
+import shutil
 
 from tabulate import tabulate
 
 from ..core.errors import UsageError
 from .render import latex_escape
+from .terminal import split_text_table
 
 TEXT_FORMATS = ("terminal", "markdown", "github", "latex", "csv")
 
@@ -33,7 +35,14 @@ def emit_table(title: str, head: list[str], rows: list[list[str]], fmt: str, not
     tf = {"terminal": "simple_outline", "markdown": "pipe", "github": "github"}.get(fmt)
     if tf is None:
         raise UsageError(f"unknown format '{fmt}'; valid formats: {', '.join(TEXT_FORMATS)}")
-    text = tabulate(rows, headers=head, tablefmt=tf, disable_numparse=True) if rows else "(no rows)"
+    if not rows:
+        text = "(no rows)"
+    elif fmt == "terminal":                              # whole columns per part, the first repeated
+        width = shutil.get_terminal_size().columns
+        text = "\n\n".join(tabulate(r, headers=h, tablefmt=tf, disable_numparse=True)
+                            for h, r in split_text_table(head, rows, width))
+    else:
+        text = tabulate(rows, headers=head, tablefmt=tf, disable_numparse=True)
     top = title if fmt == "terminal" else f"**{title}**"
     tail = "\n".join(n if fmt == "terminal" else f"- {n}" for n in notes)
     return f"{top}\n\n{text}" + (f"\n\n{tail}" if tail else "")

@@ -1,0 +1,142 @@
+"""Tables that fit the terminal: a number, an estimator name or a header is never cut.
+
+A table wider than the terminal is split into several tables of whole columns, each repeating
+the key column (the trial or name column); key names longer than a third of the width wrap at
+``_``, ``-``, ``/`` or spaces. Text columns that allow wrapping (``no_wrap=False``) wrap at word
+boundaries; nothing is ever shortened with an ellipsis.
+"""
+from __future__ import annotations
+
+import copy
+import re
+from collections.abc import Iterable
+
+from rich.console import Console
+from rich.measure import Measurement
+from rich.table import Table
+from rich.text import Text
+
+__all__ = ["fit_table", "print_table", "wrap_name", "column_groups", "split_text_table"]
+
+MIN_KEY_WIDTH = 12
+_BREAK = re.compile(r"(?<=[_\-/ ])")
+
+
+def wrap_name(name: str, width: int) -> str:
+    """``name`` broken into lines of at most ``width`` characters after ``_``, ``-``, ``/`` or a
+    space (a part longer than ``width`` is split inside); unchanged when it fits."""
+    if width < 1 or len(name) <= width:
+        return name
+    lines, line = [], ""
+    for part in _BREAK.split(name):
+        while len(part) > width:                       # no boundary inside: split the part itself
+            if line:
+                lines.append(line)
+                line = ""
+            lines.append(part[:width])
+            part = part[width:]
+        if len(line) + len(part) > width and line:
+            lines.append(line)
+            line = ""
+        line += part
+    if line:
+        lines.append(line)
+    return "\n".join(s.rstrip() for s in lines)
+
+
+def column_groups(widths: list[int], key_width: int, width: int, per_column: int = 3,
+                  frame: int = 4) -> list[list[int]]:
+    """Greedy split of data columns (``widths``, cell widths) into consecutive groups that fit
+    ``width`` next to a key column of ``key_width``; ``per_column`` is the padding and rule
+    each column adds, ``frame`` the outer border. A column too wide alone gets a group of its own."""
+    groups: list[list[int]] = []
+    used = frame + key_width
+    for i, w in enumerate(widths):
+        if groups and used + w + per_column <= width:
+            groups[-1].append(i)
+            used += w + per_column
+        else:
+            groups.append([i])
+            used = frame + key_width + per_column + w
+    return groups or [[]]
+
+
+def _measure(console: Console, table: Table) -> int:
+    return Measurement.get(console, console.options.update_width(10_000), table).minimum
+
+
+def _subtable(table: Table, keep: list[int], part: str = "", last: bool = True) -> Table:
+    """A copy of ``table`` with only the columns ``keep`` (indices), the title marked ``part``;
+    the caption (notes) only under the ``last`` part."""
+    sub = copy.copy(table)
+    sub.columns = [copy.copy(table.columns[i]) for i in keep]
+    for c, i in zip(sub.columns, keep, strict=True):
+        c._cells = list(table.columns[i]._cells)
+    sub.rows = list(table.rows)
+    if part and table.title is not None:
+        title = table.title if isinstance(table.title, Text) else Text.from_markup(str(table.title))
+        sub.title = Text.assemble(title, f" ({part})")
+    elif part:
+        sub.title = part
+    if not last:
+        sub.caption = None
+    return sub
+
+
+def fit_table(table: Table, width: int, console: Console | None = None, key_columns: int = 1) -> list[Table]:
+    """``table`` as one or more tables, each at most ``width`` cells wide when nothing is cut.
+
+    Columns keep their cells whole (``overflow="fold"`` and never an ellipsis); the first
+    ``key_columns`` columns are repeated in every part."""
+    console = console or Console(width=width)
+    for col in table.columns:
+        col.overflow = "fold"
+    if _measure(console, table) <= width or len(table.columns) <= key_columns:
+        return [table]
+    keys = list(range(key_columns))
+    key_limit = max(MIN_KEY_WIDTH, width // 3)
+    for k in keys:                                     # long trial names wrap at their boundaries
+        col = table.columns[k]
+        col._cells = [wrap_name(c, key_limit) if isinstance(c, str) and "[" not in c else c for c in col._cells]
+    data = list(range(key_columns, len(table.columns)))
+    groups: list[list[int]] = []
+    for i in data:
+        if groups and _measure(console, _subtable(table, keys + groups[-1] + [i])) <= width:
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    if len(groups) == 1:
+        return [table]
+    n = len(groups)
+    size = -(-len(data) // n)                           # the same number of columns in each part
+    even = [data[i:i + size] for i in range(0, len(data), size)]
+    if len(even) == n and all(_measure(console, _subtable(table, keys + g)) <= width for g in even):
+        groups = even
+    return [_subtable(table, keys + g, f"part {j + 1} of {n}", last=j == n - 1) for j, g in enumerate(groups)]
+
+
+def print_table(console: Console, table: Table, key_columns: int = 1) -> None:
+    """Print ``table`` on ``console``, split to the console's width (:func:`fit_table`)."""
+    for part in fit_table(table, console.width, console, key_columns):
+        console.print(part)
+
+
+def split_text_table(head: list[str], rows: Iterable[list[str]], width: int,
+                     key_columns: int = 1) -> list[tuple[list[str], list[list[str]]]]:
+    """A plain text table (as tabulate prints it) split into ``(head, rows)`` parts of whole
+    columns, each at most ``width`` characters wide, the key columns repeated."""
+    rows = [list(r) for r in rows]
+
+    def cell_width(j: int) -> int:
+        return max([len(line) for c in [head[j], *(r[j] for r in rows)] for line in str(c).splitlines()] or [0])
+
+    key_w = sum(cell_width(j) + 2 for j in range(key_columns))
+    widths = [cell_width(j) for j in range(key_columns, len(head))]
+    groups = column_groups(widths, key_w, width, per_column=2, frame=0)
+    if len(groups) <= 1:
+        return [(head, rows)]
+    out = []
+    for g in groups:
+        cols = list(range(key_columns)) + [key_columns + i for i in g]
+        out.append(([head[j] for j in cols], [[r[j] for j in cols] for r in rows]))
+    return out
