@@ -107,7 +107,8 @@ class DatasetAdapter:
         if split:
             splits = self.splits()
             if split not in splits:
-                raise UnknownNameError(f"split of dataset '{self.name}'", split, sorted(splits))
+                raise UnknownNameError(f"split of dataset '{self.name}'", split, sorted(splits),
+                                       plural=f"splits of dataset '{self.name}'")
             wanted = set(splits[split])
             names = [n for n in names if n in wanted]
         return select_trials(names, pattern)

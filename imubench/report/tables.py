@@ -33,6 +33,11 @@ from ..runner.rundir import cell_status, read_bool, tag_list
 __all__ = ["ErrorTable", "build_tables", "trial_groups", "format_number", "format_cell", "format_mean_ci", "BY", "DAGGER", "DIGITS"]
 
 BY = ("trial", "group", "tag")
+
+
+def _count(n: int, noun: str) -> str:
+    """``"1 trial"``, ``"13 trials"``."""
+    return f"{n} {noun}" + ("" if n == 1 else "s")
 DAGGER = "†"
 DIGITS = 2
 
@@ -106,7 +111,7 @@ class ErrorTable:
         m = METRICS[self.metric]
         what = {"trial": "per-trial", "group": "per-group mean of per-trial", "tag": "per-tag mean of per-trial"}[self.by]
         return (f"{self.dataset}: {what} {m.description} (RMSE, {m.unit}); best per row in bold; "
-                f"Average = mean over the {len(self.trials)} trials")
+                f"Average = mean over the {_count(len(self.trials), 'trial')}")
 
     def lookahead_text(self, col: str) -> str:
         """Look-ahead of a column: samples, and seconds when the dataset has one rate."""

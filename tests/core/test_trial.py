@@ -100,3 +100,10 @@ def test_nonuniform_detected():
     t = np.cumsum(np.r_[0.0, np.full(199, 0.01)])
     t[100:] += 0.05
     assert not Trial(**good(t=t)).uniform
+
+
+def test_unknown_split_message_is_plural_in_good_english():
+    from imubench.core.names import UnknownNameError
+    msg = str(UnknownNameError("split of dataset 'broad'", "tset", ["test", "train"], plural="splits of dataset 'broad'"))
+    assert "Valid splits of dataset 'broad': test, train" in msg and "'broad's" not in msg
+    assert "Valid estimators: a" in str(UnknownNameError("estimator", "x", ["a"]))

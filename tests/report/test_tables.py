@@ -197,3 +197,11 @@ def test_format_mean_ci():
     assert format_mean_ci(1.234, 1.0, 1.5, seen=2) == "1.23 [1.00, 1.50]†"
     assert format_mean_ci(1.234, float("nan"), float("nan")) == "1.23"  # one trial: no CI
     assert format_mean_ci(float("nan"), float("nan"), float("nan")) == "failed"
+
+
+def test_caption_counts_trials_in_good_english(metrics):
+    one = metrics[metrics["trial"] == metrics["trial"].iloc[0]]
+    assert "mean over the 1 trial" in build_tables(one, "inclination")[0].caption
+    assert "1 trials" not in build_tables(one, "inclination")[0].caption
+    n = metrics["trial"].nunique()
+    assert f"mean over the {n} trials" in build_tables(metrics, "inclination")[0].caption
