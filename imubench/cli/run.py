@@ -85,9 +85,10 @@ def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, exe
     for _, r in failed.iterrows():
         err_console.print(f"[red]failed[/] {r['dataset']}/{r['trial']} {r['estimator']}: {r['error']}", highlight=False)
     console.print(f"{len(df)} jobs ({int(df['cached'].sum())} from cache, {len(failed)} failed); "
-                  f"results: {run_dir / 'metrics.csv'}, manifest: {run_dir / 'manifest.json'}", highlight=False)
+                  f"results: {run_dir / 'metrics.csv'}, manifest: {run_dir / 'manifest.json'}", highlight=False,
+                  soft_wrap=True)
     for p in plots:
-        console.print(f"boxplot: {p}", highlight=False)
+        console.print(f"boxplot: {p}", highlight=False, soft_wrap=True)
     if len(failed):
         sys.exit(EXIT_JOBS_FAILED)
 
