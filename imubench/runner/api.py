@@ -9,6 +9,7 @@ import hashlib
 import json
 import sys
 import time
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -16,16 +17,19 @@ from typing import Any, Callable
 import pandas as pd
 
 from ..core.errors import UsageError
+from ..core.names import canonical_name
+from ..core.plugins import load_plugins, plugin_specs
+from ..core.registry import class_target
 from ..datasets.base import get_dataset
-from ..estimators.base import estimator_class
-from .execute import cached_row, failed_row
+from ..estimators.base import Estimator, estimator_class, list_estimators, register_estimator
+from .execute import cached_row, failed_row, prepare_worker
 from .executors import EXECUTORS, default_jobs, execute
-from .plan import EstimatorSpec, Job, parse_estimator_list, plan_jobs
+from .plan import EstimatorSpec, Job, canonical_label, parse_estimator_list, plan_jobs
 from .provenance import environment
 from .rundir import ESTIMATES, estimate_path, order_columns, read_manifest, write_jobs, write_manifest, write_metrics
 from .store import ResultCache, default_cache_dir
 
-__all__ = ["RunConfig", "run", "run_config", "load_params_file"]
+__all__ = ["RunConfig", "run", "run_config", "load_params_file", "estimator_items"]
 
 @dataclass
 class RunConfig:
@@ -44,6 +48,10 @@ class RunConfig:
     save_estimates: bool = False
     timeout: float | None = None
     transforms: list[list[str]] = field(default_factory=list)
+    #: plugin files and modules (``--plugin``, ``$IMUBENCH_PLUGINS``), imported by every worker
+    plugins: list[str] = field(default_factory=list)
+    #: classes of estimator instances given to :func:`run`: name -> ``"module:Qualname"``
+    classes: dict[str, str] = field(default_factory=dict)
 
 
 def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
@@ -58,7 +66,7 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
         data = data["params"]
     if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
         raise UsageError(f"{path}: expected {{\"estimator\": {{\"param\": value}}}}")
-    return {k.lower(): v for k, v in data.items()}
+    return {canonical_label(k): v for k, v in data.items()}
 
 
 def _run_id(config: RunConfig) -> str:
@@ -116,6 +124,7 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
     """
     if config.executor not in EXECUTORS:
         raise UsageError(f"unknown executor '{config.executor}'; valid executors: {', '.join(EXECUTORS)}")
+    prepare_worker(config.plugins, config.classes)
     jobs = plan_jobs(config.estimators, config.datasets, config.trials, config.data_root, config.params,
                      config.timeout, config.save_estimates, [tuple(c) for c in config.transforms] or None)
     if not jobs:
@@ -160,7 +169,8 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
     groups: dict[str, list[Job]] = {}
     for job in pending:
         groups.setdefault(job.trial.key, []).append(job)
-    context = {"cache_dir": cache_dir, "fingerprints": fingerprints,
+    context = {"cache_dir": cache_dir, "fingerprints": fingerprints, "plugins": config.plugins,
+               "classes": config.classes,
                "estimates_dir": str(run_dir / ESTIMATES) if config.save_estimates else None}
 
     def report(new_rows):
@@ -194,20 +204,75 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
     return df
 
 
-def run(estimators: list[str] | str, datasets: list[str] | str, trials: str | None = None,
+def _importable(cls: type) -> bool:
+    """Whether a fresh worker process can import ``cls`` by module and name (not a class of an
+    interactive session or one defined inside a function)."""
+    main = sys.modules.get("__main__")
+    return "<locals>" not in cls.__qualname__ and not (cls.__module__ == "__main__"
+                                                       and not getattr(main, "__file__", None))
+
+
+def estimator_items(estimators: list[str | Estimator] | str,
+                    params: dict[str, dict[str, Any]] | None = None
+                    ) -> tuple[list[str], dict[str, dict[str, Any]], dict[str, str], list[str]]:
+    """Names, labels and :class:`Estimator` instances -> (labels, parameters by label, classes
+    of the instances by name, instance classes a worker process cannot import).
+
+    An instance runs under its class's registered name (the class is registered under
+    ``cls.name``, else its lower-case class name, when it is not yet); its parameters that
+    differ from the defaults become the label's parameters; a second instance of one class is
+    ``NAME@2``, and so on."""
+    if isinstance(estimators, (str, Estimator)):
+        estimators = [estimators] if isinstance(estimators, Estimator) else parse_estimator_list(estimators)
+    params = {canonical_label(k): dict(v) for k, v in (params or {}).items()}
+    items: list[str] = []
+    classes: dict[str, str] = {}
+    local: list[str] = []
+    for e in estimators:
+        if not isinstance(e, Estimator):
+            items.append(canonical_label(e))
+            continue
+        cls = type(e)
+        name = canonical_name(cls.name or cls.__name__)
+        if name not in list_estimators():
+            register_estimator(name)(cls)
+        elif estimator_class(name) is not cls:
+            raise UsageError(f"{cls.__qualname__} instance: the name '{name}' belongs to "
+                             f"{class_target(estimator_class(name))}; give {cls.__qualname__} its own `name`")
+        if _importable(cls):
+            classes[name] = class_target(cls)
+        elif cls.__qualname__ not in local:
+            local.append(cls.__qualname__)
+        label, n = name, 1
+        while label in items:
+            n += 1
+            label = f"{name}@{n}"
+        items.append(label)
+        defaults = cls.param_defaults()
+        changed = {k: v for k, v in e.get_params().items() if defaults.get(k, object()) != v}
+        if changed:
+            params[label] = {**changed, **params.get(label, {})}
+    return items, params, classes, local
+
+
+def run(estimators: list[str | Estimator] | str, datasets: list[str] | str, trials: str | None = None,
         data_root: str | None = None, params: dict[str, dict[str, Any]] | None = None,
         executor: str = "process", jobs: int | None = None, scheduler: str | None = None, cache: bool = True,
         cache_dir: str | None = None, save_estimates: bool = False, timeout: float | None = None,
         out: str | Path | None = None, results_dir: str | Path = "results", resume: str | Path | None = None,
-        transforms: list[list[str]] | None = None, **kwargs: Any) -> pd.DataFrame:
+        transforms: list[list[str]] | None = None, plugins: list[str] | None = None, **kwargs: Any) -> pd.DataFrame:
     """Run every estimator on every selected trial; one metrics row per job.
 
-    ``estimators``: registered names (``"madgwick,vqf"`` or a list); ``datasets``: specs like
-    ``"synthetic"`` or ``"broad:test"``; ``trials``: a glob on trial names; ``params``:
-    ``{"madgwick": {"beta": 0.05}}``. ``resume``: a run directory to finish (its manifest's
-    configuration is reused; finished jobs come from the cache). ``transforms``: chains of trial
-    transforms (``[["rate=50"], ["rate=100"]]``), each trial runs once per chain. The run
-    directory is in ``df.attrs["run_dir"]``.
+    ``estimators``: registered names or labelled variants (``"madgwick,madgwick@tuned"`` or a
+    list), or :class:`~imubench.estimators.Estimator` instances (``[MyFilter(gain=0.2),
+    "madgwick"]``); ``datasets``: specs like ``"synthetic"`` or ``"broad:test"``; ``trials``: a
+    glob on trial names; ``params``: by label, ``{"madgwick@tuned": {"beta": 0.05}}``.
+    ``resume``: a run directory to finish (its manifest's configuration is reused, its plugins
+    imported; finished jobs come from the cache). ``transforms``: chains of trial transforms
+    (``[["rate=50"], ["rate=100"]]``), each trial runs once per chain. ``plugins``: files or
+    modules to import first (plus ``$IMUBENCH_PLUGINS``). The run directory is in
+    ``df.attrs["run_dir"]``. Instances of classes a worker process cannot import (defined in an
+    interactive session or a function) run in this process (a warning says so).
     """
     if resume is not None:
         manifest = read_manifest(resume)
@@ -215,11 +280,17 @@ def run(estimators: list[str] | str, datasets: list[str] | str, trials: str | No
         resumed_with = kwargs.pop("command", None) or sys.argv
         return run_config(config, out=resume, command=manifest.get("command"),
                           resumed=list(manifest.get("resumed", [])) + [resumed_with], **kwargs)
+    plugin_list = load_plugins(plugin_specs(plugins or ()))
+    items, params, classes, local = estimator_items(estimators, params)
+    if local and executor != "serial":
+        warnings.warn(f"{', '.join(local)}: defined where worker processes cannot import it (an interactive "
+                      f"session or a function); running in this process (executor='serial')", stacklevel=2)
+        executor, jobs = "serial", 1
     config = RunConfig(
-        estimators=parse_estimator_list(estimators),
+        estimators=items,
         datasets=[d for d in (datasets.split(",") if isinstance(datasets, str) else datasets) if d.strip()],
-        trials=trials, data_root=str(data_root) if data_root else None, params=params or {},
+        trials=trials, data_root=str(data_root) if data_root else None, params=params,
         executor=executor, jobs=jobs or (default_jobs() if executor != "serial" else 1), scheduler=scheduler,
         cache=cache, cache_dir=str(cache_dir) if cache_dir else None, save_estimates=save_estimates,
-        timeout=timeout, transforms=[list(c) for c in transforms or []])
+        timeout=timeout, transforms=[list(c) for c in transforms or []], plugins=plugin_list, classes=classes)
     return run_config(config, out=out, results_dir=results_dir, **kwargs)

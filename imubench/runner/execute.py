@@ -23,12 +23,13 @@ from ..core.fastmetrics import evaluate_fast
 from ..core.metrics import METRICS
 from ..core.trial import Trial
 from ..datasets.base import get_dataset
-from ..estimators.base import Estimator, get_estimator
+from ..core.plugins import load_plugins
+from ..estimators.base import Estimator, get_estimator, list_estimators, register_estimator
 from .plan import Job, TrialRef
 from .provenance import code_version
 from .store import ResultCache
 
-__all__ = ["run_jobs", "load_trial", "JobTimeout", "failed_row", "cached_row"]
+__all__ = ["run_jobs", "load_trial", "JobTimeout", "failed_row", "cached_row", "prepare_worker"]
 
 UNIT_TOL = 1e-6
 _TRIALS: OrderedDict[tuple, Trial] = OrderedDict()
@@ -154,6 +155,16 @@ def _run_one(job: Job, trial: Trial, fingerprint: str, cache: ResultCache | None
     return {**_base_row(job), **result, "cached": False}
 
 
+def prepare_worker(plugins: list[str] = (), classes: dict[str, str] | None = None) -> None:
+    """Make this process know a run's estimators: import its plugins (files or modules) and
+    register the classes of estimator instances (``{name: "module:Qualname"}``) not yet known."""
+    load_plugins(plugins)
+    known = set(list_estimators())
+    for name, target in (classes or {}).items():
+        if name not in known:
+            register_estimator(name, target)
+
+
 def run_jobs(jobs: list[Job], context: dict[str, Any]) -> list[dict[str, Any]]:
     """Run a group of jobs (normally one trial's) and return one result row per job.
 
@@ -161,6 +172,7 @@ def run_jobs(jobs: list[Job], context: dict[str, Any]) -> list[dict[str, Any]]:
     ``fingerprints`` ({trial key: content hash}, computed by the planner).
     A trial that cannot be loaded fails all its jobs with the loader's message.
     """
+    prepare_worker(context.get("plugins", ()), context.get("classes"))
     cache = ResultCache(context["cache_dir"]) if context.get("cache_dir") else None
     estimates_dir = Path(context["estimates_dir"]) if context.get("estimates_dir") else None
     fingerprints = context.get("fingerprints", {})

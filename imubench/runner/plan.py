@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from pathlib import Path
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -12,15 +13,41 @@ from ..datasets.base import get_dataset, parse_dataset_spec
 from ..estimators.base import estimator_class
 
 __all__ = ["EstimatorSpec", "TrialRef", "Job", "parse_estimator_list", "parse_set_options", "plan_jobs",
-           "params_label"]
+           "params_label", "split_label", "canonical_label", "merge_params", "expand_estimators", "LABEL_SEP"]
+
+
+LABEL_SEP = "@"
+#: parameters holding a file (a checkpoint): a label shows the file's name, never the path
+FILE_PARAMS = ("weights", "onnx_path")
+
+
+def split_label(text: str) -> tuple[str, str]:
+    """``"Madgwick@tuned"`` -> ``("madgwick", "tuned")``: the registered name (canonical) and
+    the tag that tells variants of one estimator apart (``""`` for none)."""
+    name, _, tag = text.strip().partition(LABEL_SEP)
+    return canonical_name(name), tag.strip()
+
+
+def canonical_label(text: str) -> str:
+    """``"Madgwick@tuned"`` -> ``"madgwick@tuned"`` (the name part is case-insensitive)."""
+    name, tag = split_label(text)
+    return f"{name}{LABEL_SEP}{tag}" if tag else name
+
+
+def _file_tag(value: Any) -> str:
+    p = Path(str(value))
+    return f"{p.parent.name}-{p.stem}" if p.stem in ("best", "last") and p.parent.name else p.stem
 
 
 def params_label(name: str, params: dict[str, Any], defaults: dict[str, Any]) -> str:
-    """Column label: the name, plus the parameters that differ from the defaults."""
+    """Column label: the name, plus the parameters that differ from the defaults; a checkpoint
+    file given as a parameter becomes a tag (``modela@mine`` for ``weights=…/mine.pt``)."""
     diff = {k: v for k, v in sorted(params.items()) if defaults.get(k, object()) != v}
+    files = [_file_tag(diff.pop(k)) for k in FILE_PARAMS if k in diff and isinstance(diff[k], str)]
+    label = name + "".join(f"{LABEL_SEP}{f}" for f in files)
     if not diff:
-        return name
-    return f"{name}(" + ",".join(f"{k}={v}" for k, v in diff.items()) + ")"
+        return label
+    return f"{label}(" + ",".join(f"{k}={v}" for k, v in diff.items()) + ")"
 
 
 @dataclass(frozen=True)
@@ -37,12 +64,15 @@ class EstimatorSpec:
 
     @staticmethod
     def make(name: str, params: dict[str, Any] | None = None, label: str | None = None) -> "EstimatorSpec":
-        key = canonical_name(name)
+        """``name``: a registered name, or ``NAME@TAG`` (a labelled variant: the label is kept as
+        given); otherwise the label is :func:`params_label`."""
+        key, tag = split_label(name)
         cls = estimator_class(key)
-        cls.check_param_names(params or {}, key)
+        cls.check_param_names(params or {}, canonical_label(name))
         defaults = cls.param_defaults()
         full = {**defaults, **(params or {})}
-        return EstimatorSpec(key, tuple(sorted(full.items())), label or params_label(key, full, defaults))
+        label = label or (canonical_label(name) if tag else params_label(key, full, defaults))
+        return EstimatorSpec(key, tuple(sorted(full.items())), label)
 
 
 @dataclass(frozen=True)
@@ -78,6 +108,8 @@ class Job:
     @property
     def job_id(self) -> str:
         parts = [self.estimator.name, self.estimator.params, self.trial.dataset, self.trial.name]
+        if LABEL_SEP in self.estimator.label:  # variants with equal parameters are still two jobs
+            parts.append(self.estimator.label)
         if self.trial.transforms:
             parts.append(list(self.trial.transforms))
         payload = json.dumps(parts, sort_keys=True, default=str)
@@ -103,20 +135,66 @@ def _parse_value(text: str) -> Any:
 
 
 def parse_set_options(options: tuple[str, ...] | list[str]) -> dict[str, dict[str, Any]]:
-    """``["madgwick.beta=0.03", "mahony.kp=0.5"]`` -> ``{"madgwick": {"beta": 0.03}, ...}``."""
+    """``["madgwick.beta=0.03", "madgwick@tuned.beta=0.05"]`` ->
+    ``{"madgwick": {"beta": 0.03}, "madgwick@tuned": {"beta": 0.05}}`` (keyed by label)."""
     out: dict[str, dict[str, Any]] = {}
     for opt in options:
         lhs, eq, rhs = opt.partition("=")
-        est, dot, param = lhs.partition(".")
-        if not (eq and dot and est and param):
-            raise UsageError(f"--set expects ESTIMATOR.PARAM=VALUE, got {opt!r}")
-        out.setdefault(canonical_name(est), {})[param.strip()] = _parse_value(rhs)
+        est, dot, param = lhs.rpartition(".")
+        if not (eq and dot and est.strip() and param.strip()):
+            raise UsageError(f"--set expects ESTIMATOR.PARAM=VALUE (or LABEL.PARAM=VALUE), got {opt!r}")
+        out.setdefault(canonical_label(est), {})[param.strip()] = _parse_value(rhs)
+    return out
+
+
+def merge_params(file_params: dict[str, dict[str, Any]], set_params: dict[str, dict[str, Any]],
+                 note: Any = None) -> dict[str, dict[str, Any]]:
+    """``--params`` entries updated by ``--set`` ones (``--set`` wins); ``note(text)`` is told of
+    every value both give (``None``: silently)."""
+    out = {canonical_label(k): dict(v) for k, v in file_params.items()}
+    for label, params in set_params.items():
+        have = out.setdefault(canonical_label(label), {})
+        for k, v in params.items():
+            if note is not None and k in have and have[k] != v:
+                note(f"--set {label}.{k}={v} overrides {have[k]!r} from --params")
+            have[k] = v
     return out
 
 
 def parse_estimator_list(text: str | list[str]) -> list[str]:
+    """``"madgwick,Madgwick@tuned"`` -> ``["madgwick", "madgwick@tuned"]`` (labels, canonical)."""
     items = text.split(",") if isinstance(text, str) else list(text)
-    return [canonical_name(s) for s in items if s.strip()]
+    return [canonical_label(s) for s in items if s.strip()]
+
+
+def expand_estimators(estimators: list[str | EstimatorSpec],
+                      params: dict[str, dict[str, Any]] | None = None) -> list[EstimatorSpec]:
+    """Estimator items (names, ``NAME@TAG`` labels or specs) with their parameters, keyed by
+    label (``params["madgwick@tuned"]`` is the variant's, ``params["madgwick"]`` the plain one's).
+
+    Raises on a label given twice or parameters for a label that is not in the run."""
+    params = {canonical_label(k): v for k, v in (params or {}).items()}
+    specs: list[EstimatorSpec] = []
+    items: list[str] = []
+    for e in estimators:
+        if isinstance(e, EstimatorSpec):
+            specs.append(e)
+            continue
+        label = canonical_label(e)
+        if label in items:
+            raise UsageError(f"estimator '{label}' is listed twice; tell variants apart by a label: "
+                             f"{split_label(label)[0]}@TAG")
+        items.append(label)
+        specs.append(EstimatorSpec.make(label, params.get(label)))
+    unknown_params = set(params) - set(items) - {s.label for s in specs}
+    if unknown_params:
+        raise UsageError(f"parameters given for estimator(s) not in the run: {', '.join(sorted(unknown_params))}"
+                         f" (estimators: {', '.join(items) or 'none'})")
+    labels = [s.label for s in specs]
+    twice = sorted({x for x in labels if labels.count(x) > 1})
+    if twice:
+        raise UsageError(f"two estimators of the run have the label {', '.join(twice)}; give them tags (NAME@TAG)")
+    return specs
 
 
 def plan_jobs(estimators: list[str | EstimatorSpec], datasets: list[str], trials: str | None = None,
@@ -130,16 +208,7 @@ def plan_jobs(estimators: list[str | EstimatorSpec], datasets: list[str], trials
     a list of transform chains (see :mod:`imubench.transforms`); every trial is run once
     per chain (``()`` = the recording as it is).
     """
-    params = {canonical_name(k): v for k, v in (params or {}).items()}
-    specs = []
-    for e in estimators:
-        if isinstance(e, EstimatorSpec):
-            specs.append(e)
-        else:
-            specs.append(EstimatorSpec.make(e, params.get(canonical_name(e))))
-    unknown_params = set(params) - {s.name for s in specs}
-    if unknown_params:
-        raise UsageError(f"parameters given for estimator(s) not in the run: {', '.join(sorted(unknown_params))}")
+    specs = expand_estimators(estimators, params)
     refs: list[TrialRef] = []
     root = str(data_root) if data_root else None
     for ds in datasets:
