@@ -26,7 +26,7 @@ from .common import EXIT_CHECK_FAILED, user_errors
 @click.option("--include-learned", is_flag=True, help="With --update: also record learned estimators.")
 @click.option("--strict", is_flag=True, help="Also fail on improvements and on baseline datasets missing from the run.")
 @click.option("--format", "fmt", type=click.Choice(["terminal", "markdown", "github", "csv", "json"]),
-              default="terminal", show_default=True)
+              default="terminal", show_default=True, help="Format of the findings table.")
 @click.option("--limit", type=click.IntRange(min=0), default=50, show_default=True,
               help="Show at most this many findings (0: all).")
 @click.option("--output", "-o", type=click.Path(dir_okay=False), default=None, help="Also write the table to FILE.")

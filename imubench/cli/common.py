@@ -82,3 +82,36 @@ def command_line(ctx: click.Context) -> list[str]:
         else:
             parts += [flag, ",".join(value) if isinstance(value, list) else str(value)]
     return parts
+
+
+PLUGIN_HELP = ("Python file (FILE.py) or module (package.module) that registers estimators or datasets; "
+               "repeatable. $IMUBENCH_PLUGINS adds more (os.pathsep-separated).")
+
+
+def plugin_option(fn):
+    """Add ``--plugin FILE.py|MODULE`` (repeatable) to a command: the plugins (and
+    ``$IMUBENCH_PLUGINS``) are imported before the command runs, and the command receives the
+    resolved list as ``plugins`` (what a manifest records). An import failure exits 2."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, plugins=(), **kwargs):
+        from ..core.plugins import load_plugins, plugin_specs
+        loaded = user_errors(lambda: load_plugins(plugin_specs(plugins)))()
+        return fn(*args, plugins=loaded, **kwargs)
+
+    return click.option("--plugin", "plugins", multiple=True, metavar="FILE.py|MODULE", help=PLUGIN_HELP)(wrapper)
+
+
+def run_params(params_file: str | None, set_options: tuple[str, ...], labels: list[str] | None) -> dict:
+    """Parameters by label from ``--params FILE`` and ``--set`` (``--set`` wins; a note on
+    stderr for each value both give). File entries for labels not in ``labels`` are left out
+    (a parameter file may hold many estimators); ``--set`` for one is an error (by the planner)."""
+    from ..runner.api import load_params_file
+    from ..runner.plan import canonical_label, merge_params, parse_set_options
+
+    file_params = load_params_file(params_file) if params_file else {}
+    if labels is not None:
+        wanted = {canonical_label(x) for x in labels}
+        file_params = {k: v for k, v in file_params.items() if k in wanted}
+    return merge_params(file_params, parse_set_options(set_options),
+                        note=lambda text: err_console.print(f"note: {text}", highlight=False, soft_wrap=True))

@@ -4,12 +4,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
+import pandas as pd
 
 from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from ..report import BY, FORMATS, build_tables, render, rich_tables, write_boxplots
+from ..report.tables import select_rows
 from ..runner.rundir import METRICS_CSV, read_metrics
-from .common import console, csv_list, user_errors
+from .common import console, csv_list, plugin_option, user_errors
 
 EXTENSIONS = {".md": "markdown", ".markdown": "markdown", ".tex": "latex", ".csv": "csv", ".json": "json",
               ".txt": "terminal", ".html": "html", ".htm": "html"}
@@ -47,7 +49,12 @@ def _emit(text: str, output: str | None, what: str) -> None:
 @click.argument("run_dir", required=False, type=click.Path(file_okay=False, exists=True))
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default=None,
               help="Output format (default terminal, or from --output's extension).")
-@click.option("--metric", type=click.Choice(list(METRICS)), default="inclination", show_default=True)
+@click.option("--metric", type=click.Choice(list(METRICS)), default="inclination", show_default=True,
+              help="Metric of the tables.")
+@click.option("--estimators", "-e", callback=csv_list, default=None,
+              help="Only these estimator labels (comma-separated; globs like madgwick* allowed).")
+@click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
+@click.option("--datasets", "-d", callback=csv_list, default=None, help="Only these datasets (comma-separated names).")
 @click.option("--by", type=click.Choice(BY), default="trial", show_default=True,
               help="Rows: one per trial, per trial group (leading tags) or per tag.")
 @click.option("--tags", callback=csv_list, default=None, help="With --by tag: the tags to show (comma-separated).")
@@ -66,26 +73,34 @@ def _emit(text: str, output: str | None, what: str) -> None:
               help="With --compare: pair estimators by label, or by name (default vs tuned gains).")
 @click.option("--plots/--no-plots", default=True, show_default=True,
               help="Write a boxplot per dataset into the run directory.")
-@click.option("--plot-format", type=click.Choice(["png", "svg", "pdf"]), default="png", show_default=True)
+@click.option("--plot-format", type=click.Choice(["png", "svg", "pdf"]), default="png", show_default=True,
+              help="File format of the boxplots.")
+@plugin_option
 @user_errors
-def report_cmd(run_dir, fmt, metric, by, tags, group_depth, output, stats, exclude_seen, html_path, compare, match,
-               plots, plot_format) -> None:
+def report_cmd(run_dir, fmt, metric, estimators, trials, datasets, by, tags, group_depth, output, stats, exclude_seen,
+               html_path, compare, match, plots, plot_format, plugins) -> None:
     """Tables shaped like the paper's Tables 4–9 and boxplots like its Figures 14–18.
 
     RUN_DIR defaults to the newest run under ./results. With --compare RUN_A RUN_B, a diff
-    table of two runs instead.
+    table of two runs instead. --estimators, --trials and --datasets select rows of either.
     """
+
+    def select(df, strict=True):
+        return select_rows(df, estimators, trials, datasets, strict=strict)
+
     if compare:
         from ..report.compare import compare_runs, render_comparison
         a, b = (Path(p) for p in compare)
         fmt = _format_for(output, fmt)
         if fmt == "html":
             raise UsageError("--compare writes text formats (terminal, markdown, github, latex, csv, json)")
-        comps = compare_runs(read_metrics(a), read_metrics(b), metric, a.name, b.name, match=match)
+        both = [read_metrics(a), read_metrics(b)]
+        select(pd.concat(both, ignore_index=True))  # what neither run has is an error
+        comps = compare_runs(select(both[0], False), select(both[1], False), metric, a.name, b.name, match=match)
         _emit(render_comparison(comps, fmt), output, "comparison")
         return
     run_dir = Path(run_dir) if run_dir else latest_run(Path("results"))
-    df = read_metrics(run_dir)
+    df = select(read_metrics(run_dir))
     tables = build_tables(df, metric, by=by, tags=tags, group_depth=group_depth)
     quiet = html_path is not None and fmt is None and output is None   # only the HTML report was asked for
     fmt = _format_for(output, fmt)
@@ -127,16 +142,20 @@ def _stats_text(tables, fmt, exclude_seen) -> str:
 @click.option("--trial", default=None, help="Error over time of this trial (needs a run with --save-estimates); "
                                             "without it: boxplots per dataset.")
 @click.option("--dataset", default=None, help="The trial's dataset, where several runs' trials share a name.")
-@click.option("--metric", type=click.Choice(list(METRICS)), default="inclination", show_default=True)
+@click.option("--metric", type=click.Choice(list(METRICS)), default="inclination", show_default=True,
+              help="Metric of the figures.")
 @click.option("--estimators", "-e", callback=csv_list, default=None, help="Only these estimator labels.")
 @click.option("--by-group", is_flag=True, help="Boxplots: one cluster of boxes per trial group.")
 @click.option("--output", "-o", type=click.Path(dir_okay=False), default=None,
               help="Figure file (.png .svg .pdf); default: into RUN_DIR.")
-@click.option("--format", "fmt", type=click.Choice(["png", "svg", "pdf"]), default="png", show_default=True)
+@click.option("--format", "fmt", type=click.Choice(["png", "svg", "pdf"]), default="png", show_default=True,
+              help="File format when writing into RUN_DIR.")
 @click.option("--ymax", type=float, default=None, help="Clip the error axis at this value (deg).")
-@click.option("--data-root", default=None, help="Where the trial's dataset lives (default: the run's data root).")
+@click.option("--data-root", type=click.Path(file_okay=False), default=None,
+              help="Folder holding the real datasets, for --trial (default: the run's data root).")
+@plugin_option
 @user_errors
-def plot_cmd(run_dir, trial, dataset, metric, estimators, by_group, output, fmt, ymax, data_root) -> None:
+def plot_cmd(run_dir, trial, dataset, metric, estimators, by_group, output, fmt, ymax, data_root, plugins) -> None:
     """Figures of a run: error over time of one trial (--trial), or boxplots per dataset."""
     if trial:
         from ..report.timeseries import plot_trial

@@ -10,21 +10,26 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from ..report.render import rich_tables
 from ..report.tables import build_tables
-from ..runner.api import load_params_file, run
+from ..runner.api import run
 from ..runner.executors import EXECUTORS
-from ..runner.plan import parse_set_options
-from .common import EXIT_JOBS_FAILED, command_line, console, csv_list, err_console, user_errors
+from .common import EXIT_JOBS_FAILED, command_line, console, csv_list, err_console, plugin_option, run_params, user_errors
 
 
 @click.command("run")
-@click.option("--estimators", "-e", callback=csv_list, help="Comma-separated estimator names (see `imubench estimators`).")
+@click.option("--estimators", "-e", callback=csv_list,
+              help="Comma-separated estimator names (see `imubench estimators`); NAME@TAG adds a labelled variant "
+                   "(madgwick,madgwick@tuned), whose parameters --set/--params key by that label.")
 @click.option("--datasets", "-d", callback=csv_list, help="Comma-separated dataset specs: NAME or NAME:SPLIT (e.g. broad:test).")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
 @click.option("--data-root", type=click.Path(file_okay=False), default=None, help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="Run directory (default results/<run-id>).")
-@click.option("--set", "set_", multiple=True, metavar="EST.PARAM=VALUE", help="Estimator parameter, repeatable: --set madgwick.beta=0.03")
-@click.option("--params", "params_file", type=click.Path(dir_okay=False, exists=True), default=None, help="JSON parameter file (e.g. from `imubench tune --save`).")
-@click.option("--executor", type=click.Choice(EXECUTORS), default="process", show_default=True)
+@click.option("--set", "set_", multiple=True, metavar="EST.PARAM=VALUE", help="Estimator parameter by label, repeatable: --set madgwick.beta=0.03 --set madgwick@tuned.beta=0.05; "
+                   "overrides the same parameter from --params (a note says so).")
+@click.option("--params", "params_file", type=click.Path(dir_okay=False, exists=True), default=None,
+              help="JSON parameter file keyed by label (e.g. from `imubench tune --save`: NAME@tagp); entries for "
+                   "labels not in the run are ignored.")
+@click.option("--executor", type=click.Choice(EXECUTORS), default="process", show_default=True,
+              help="Where jobs run: this process, a local process pool, or a Dask cluster.")
 @click.option("--jobs", "-j", type=int, default=None, help="Worker processes (default: CPU count).")
 @click.option("--scheduler", default=None, help="Dask scheduler address tcp://HOST:PORT (with --executor dask).")
 @click.option("--no-cache", is_flag=True, help="Recompute every job (the result cache is used by default).")
@@ -34,18 +39,17 @@ from .common import EXIT_JOBS_FAILED, command_line, console, csv_list, err_conso
 @click.option("--metric", default="inclination", show_default=True, help="Metric of the printed table.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no table.")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None, help="Write one JSON line per finished job.")
+@plugin_option
 @user_errors
 def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, executor, jobs, scheduler, no_cache,
-            save_estimates, timeout, resume, metric, quiet, log_path) -> None:
+            save_estimates, timeout, resume, metric, quiet, log_path, plugins) -> None:
     """Run every estimator on every selected trial and print the per-trial error table.
 
     Exit code 0 when all jobs succeeded, 3 when any job failed (the rest still ran).
     """
     if resume is None and not (estimators and datasets):
         raise click.UsageError("--estimators and --datasets are required (or --resume RUN_DIR)")
-    params = load_params_file(params_file) if params_file else {}
-    for est, p in parse_set_options(set_).items():
-        params.setdefault(est, {}).update(p)
+    params = run_params(params_file, set_, estimators)
     log_fh = open(log_path, "a") if log_path else None
 
     def log(row):
@@ -66,7 +70,7 @@ def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, exe
     try:
         df = run(estimators or [], datasets or [], trials=trials, data_root=data_root, params=params,
                  executor=executor, jobs=jobs, scheduler=scheduler, cache=not no_cache,
-                 save_estimates=save_estimates, timeout=timeout, out=out, resume=resume,
+                 save_estimates=save_estimates, timeout=timeout, out=out, resume=resume, plugins=plugins,
                  command=command_line(click.get_current_context()), progress=on_progress, log=log)
     finally:
         progress.stop()

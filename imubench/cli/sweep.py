@@ -6,39 +6,41 @@ from rich.table import Table
 from tabulate import tabulate
 
 from ..core.metrics import METRICS
-from ..runner.api import load_params_file
 from ..runner.executors import EXECUTORS
-from ..runner.plan import parse_set_options
 from ..runner.rundir import SWEEP_CSV, SWEEP_MD
 from ..runner.store import atomic_write_text
 from ..sweep import sweep
-from .common import command_line, console, csv_list, user_errors
+from .common import command_line, console, csv_list, plugin_option, run_params, user_errors
 
 
 @click.command("sweep")
-@click.option("--estimators", "-e", required=True, callback=csv_list, help="Comma-separated estimator names.")
+@click.option("--estimators", "-e", required=True, callback=csv_list,
+              help="Comma-separated estimator names or labelled variants (NAME@TAG).")
 @click.option("--datasets", "-d", required=True, callback=csv_list, help="Dataset specs, e.g. broad:test,synthetic.")
 @click.option("--vary", required=True, help="NAME=V1,V2,…[UNIT], e.g. rate=50,100,200,286 or gyro_bias=0,0.5,1deg/s.")
 @click.option("--with", "base", multiple=True, help="Extra transform applied in every run, repeatable (e.g. gyro_noise=0.01).")
-@click.option("--trials", "-t", default=None, help="Glob on trial names.")
-@click.option("--data-root", type=click.Path(file_okay=False), default=None)
-@click.option("--set", "set_", multiple=True, metavar="EST.PARAM=VALUE", help="Estimator parameter, repeatable.")
+@click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
+@click.option("--data-root", type=click.Path(file_okay=False), default=None,
+              help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")
+@click.option("--set", "set_", multiple=True, metavar="EST.PARAM=VALUE",
+              help="Estimator parameter by label, repeatable; overrides the same parameter from --params.")
 @click.option("--params", "params_file", type=click.Path(dir_okay=False, exists=True), default=None,
-              help="JSON parameter file (e.g. from `imubench tune --save`).")
-@click.option("--metric", type=click.Choice(list(METRICS)), default="inclination", show_default=True)
+              help="JSON parameter file keyed by label (e.g. from `imubench tune --save`).")
+@click.option("--metric", type=click.Choice(list(METRICS)), default="inclination", show_default=True,
+              help="Metric of the table and plot.")
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="Run directory (default results/<run-id>).")
-@click.option("--executor", type=click.Choice(EXECUTORS), default="process", show_default=True)
-@click.option("--jobs", "-j", type=int, default=None)
-@click.option("--no-cache", is_flag=True)
+@click.option("--executor", type=click.Choice(EXECUTORS), default="process", show_default=True,
+              help="Where jobs run: this process, a local process pool, or a Dask cluster.")
+@click.option("--jobs", "-j", type=int, default=None, help="Worker processes (default: CPU count).")
+@click.option("--no-cache", is_flag=True, help="Recompute every job (the result cache is used by default).")
+@plugin_option
 @user_errors
 def sweep_cmd(estimators, datasets, vary, base, trials, data_root, set_, params_file, metric, out, executor, jobs,
-              no_cache) -> None:
+              no_cache, plugins) -> None:
     """Re-run the benchmark over transformed copies of each trial; table and plot of error vs value."""
-    params = load_params_file(params_file) if params_file else {}
-    for est, p in parse_set_options(set_).items():
-        params.setdefault(est, {}).update(p)
+    params = run_params(params_file, set_, estimators)
     res = sweep(estimators, datasets, vary, metric=metric, base=list(base), out=out, trials=trials, params=params,
-                data_root=data_root, executor=executor, jobs=jobs, cache=not no_cache,
+                data_root=data_root, executor=executor, jobs=jobs, cache=not no_cache, plugins=plugins,
                 command=command_line(click.get_current_context()))
     table = res.table()
     rt = Table(title=f"{metric} error (RMSE, deg): mean [95 % CI] over trials, varying {res.name}")

@@ -8,7 +8,7 @@ import click
 from rich.table import Table
 
 from ..core.metrics import METRICS
-from .common import console, csv_list, err_console, user_errors
+from .common import console, csv_list, err_console, plugin_option, user_errors
 
 
 def _fixed_params(estimator: str, items: tuple[str, ...]) -> dict:
@@ -39,7 +39,9 @@ def _table(title: str, rows: list[dict], metrics: tuple[str, ...], selected: str
 
 
 @click.command("tune")
-@click.option("--estimator", "-e", required=True, help="Registered estimator name (see `imubench estimators`).")
+@click.option("--estimators", "-e", "estimator", default=None,
+              help="The estimator to tune: a registered name (see `imubench estimators`); one per run.")
+@click.option("--estimator", "estimator_alias", default=None, hidden=True, help="Old spelling of --estimators.")
 @click.option("--datasets", "-d", required=True, callback=csv_list, help="Comma-separated dataset specs (NAME or NAME:SPLIT).")
 @click.option("--grid", "-g", "grid", multiple=True, required=True, metavar="PARAM=START:STOP:COUNT|V1,V2,...",
               help="Grid axis, repeatable (product of axes): beta=0.01:0.30:30, kp=0.5,1,2, tau=0.1:10:20:log.")
@@ -47,19 +49,29 @@ def _table(title: str, rows: list[dict], metrics: tuple[str, ...], selected: str
               help="Selection metric (default: total for 9D estimators, inclination for 6D).")
 @click.option("--set", "set_", multiple=True, metavar="PARAM=VALUE", help="Parameter held fixed, repeatable (e.g. legacy_c=true).")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
-@click.option("--data-root", type=click.Path(file_okay=False), default=None, help="Folder holding the real datasets.")
+@click.option("--data-root", type=click.Path(file_okay=False), default=None,
+              help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")
 @click.option("--save", "save_path", type=click.Path(dir_okay=False), default=None,
-              help="Write the TAGP setting to this parameter file (merged with its other estimators) for `imubench run --params`.")
+              help="Write the TAGP setting to this parameter file under the labels NAME@tagp and NAME@tagp-DATASETS "
+                   "(merged with its other entries): `imubench run --params FILE -e NAME,NAME@tagp`.")
 @click.option("--results", "results_path", type=click.Path(dir_okay=False), default=None,
               help="Write the whole grid (every setting × trial error) as JSON.")
 @click.option("--quiet", "-q", is_flag=True, help="Only the summary table.")
+@plugin_option
 @user_errors
-def tune_cmd(estimator, datasets, grid, metric, set_, trials, data_root, save_path, results_path, quiet) -> None:
+def tune_cmd(estimator, estimator_alias, datasets, grid, metric, set_, trials, data_root, save_path, results_path,
+             quiet, plugins) -> None:
     """Evaluate a parameter grid on every trial and report four choices of gains, each per trial:
     (a) the defaults, (b) the best common setting (TAGP), (c) each trial's optimum (a lower
     bound) and (d) the leave-one-trial-out cross-validated setting."""
-    from ..tuning import STRATEGIES, STRATEGY_TITLES, save_params
+    from ..tuning import STRATEGIES, STRATEGY_TITLES, save_params, saved_labels
     from ..tuning.api import provenance, tune
+
+    estimator = estimator or estimator_alias
+    if not estimator:
+        raise click.UsageError("Missing option '--estimators' / '-e'.")
+    if "," in estimator:
+        raise click.BadParameter(f"tune takes one estimator, got {estimator!r}", param_hint="--estimators")
 
     fixed = _fixed_params(estimator, set_)
     with console.status("tuning", spinner="dots") as status:
@@ -80,8 +92,10 @@ def tune_cmd(estimator, datasets, grid, metric, set_, trials, data_root, save_pa
     if res.meta.get("skipped_no_mag"):
         err_console.print(f"note: {len(res.meta['skipped_no_mag'])} trials without magnetometer left out")
     if save_path:
-        p = save_params(save_path, {res.estimator: res.best_params()}, {res.estimator: provenance(res)})
-        console.print(f"saved {res.estimator} {res.best_params()} to {p} (use: imubench run --params {p})")
+        labels = saved_labels(res.estimator, datasets)
+        p = save_params(save_path, {k: res.best_params() for k in labels}, {k: provenance(res) for k in labels})
+        console.print(f"saved {res.best_params()} as {' and '.join(labels)} to {p} (use: imubench run --params {p} "
+                      f"-e {res.estimator},{labels[0]})", highlight=False, soft_wrap=True)
     if results_path:
         Path(results_path).write_text(json.dumps(res.to_dict(), indent=1, default=str) + "\n")
         console.print(f"wrote the full grid to {results_path}")

@@ -110,6 +110,13 @@ class Registry(Generic[T]):
         self._load_plugins()
         return sorted(self.entries)
 
+    def builtin_names(self) -> list[str]:
+        """Names registered by imubench itself (its own modules), sorted."""
+        self._load_plugins()
+        root = self.builtin_module.partition(".")[0] + "."
+        return sorted(k for k, src in self.sources.items()
+                      if src.startswith(f"module {root}") and not self._others.get(k))
+
     def _resolve(self, key: str, obj: type | str) -> type:
         if not isinstance(obj, str):
             return obj

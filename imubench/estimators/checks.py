@@ -35,7 +35,7 @@ from ..core.metrics import evaluate
 from ..core.trial import Trial
 from .base import Estimator, EstimatorInputError, EstimatorTags, estimator_class, list_estimators
 
-__all__ = ["Check", "CHECKS", "CheckResult", "KNOWN_FAILURES", "check_estimator", "checks_for",
+__all__ = ["Check", "CHECKS", "CheckResult", "KNOWN_FAILURES", "check_estimator", "checks_for", "default_check_names",
            "parametrize_with_checks", "run_check", "training_trials", "make_estimator"]
 
 #: Earth's field in the check trials, ENU µT: north along +y, dipping down.
@@ -393,15 +393,31 @@ def check_estimator(name: str) -> list[CheckResult]:
     return [run_check(name, c.name) for c in CHECKS]
 
 
+#: set to 1 to let :func:`parametrize_with_checks` check installed plugins too
+CHECK_PLUGINS_ENV = "IMUBENCH_CHECK_PLUGINS"
+
+
+def default_check_names() -> list[str]:
+    """The estimators a test suite checks by default: imubench's own; every registered one
+    (entry-point and ``$IMUBENCH_PLUGINS`` plugins too) when ``$IMUBENCH_CHECK_PLUGINS=1``."""
+    import os
+
+    from .base import REGISTRY
+    if os.environ.get(CHECK_PLUGINS_ENV, "").strip().lower() in ("1", "true", "yes"):
+        return list_estimators()
+    return REGISTRY.builtin_names()
+
+
 def parametrize_with_checks(names: Iterable[str] | None = None):
-    """A pytest decorator: one case per (estimator, check) with arguments ``name, check``.
+    """A pytest decorator: one case per (estimator, check) with arguments ``name, check``;
+    by default for :func:`default_check_names`.
 
     Nothing is imported at collection (so the cases are the same in every xdist worker and
     torch models load only when their cases run); a check that does not apply to an
     estimator's tags is skipped with the reason. Use :func:`pytest_run_check` as the body."""
     import pytest
 
-    names = list(list_estimators() if names is None else names)
+    names = list(default_check_names() if names is None else names)
     cases = [pytest.param(n, c.name, id=f"{n}-{c.name}") for n in names for c in CHECKS]
     return pytest.mark.parametrize("name, check", cases)
 

@@ -30,11 +30,38 @@ from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from ..runner.rundir import cell_status, read_bool, tag_list
 
-__all__ = ["ErrorTable", "build_tables", "trial_groups", "format_number", "format_cell", "format_mean_ci", "BY", "DAGGER", "DIGITS"]
+__all__ = ["ErrorTable", "build_tables", "select_rows", "trial_groups", "format_number", "format_cell", "format_mean_ci", "BY", "DAGGER", "DIGITS"]
 
 BY = ("trial", "group", "tag")
 DAGGER = "†"
 DIGITS = 2
+
+
+# -- selection ----------------------------------------------------------------------------------
+def select_rows(df: pd.DataFrame, estimators: list[str] | None = None, trials: str | None = None,
+                datasets: list[str] | None = None, strict: bool = True) -> pd.DataFrame:
+    """The rows of a run for some estimator labels (globs, e.g. ``madgwick*``), trials (a glob on
+    trial names, comma-separated alternatives) and datasets (names); ``None`` keeps all. With
+    ``strict``, a selection that matches nothing raises :class:`UsageError` listing what the run
+    has (``strict=False``: an empty frame, for one of two compared runs)."""
+    from ..datasets.base import select_trials
+
+    for column, wanted, what in (("estimator", estimators, "estimator"), ("dataset", datasets, "dataset")):
+        if not wanted:
+            continue
+        have = list(dict.fromkeys(df[column].astype(str)))
+        keep = select_trials(have, ",".join(wanted))
+        missing = [w for w in wanted if not select_trials(have, w)]
+        if missing and strict:
+            raise UsageError(f"no {what} {', '.join(map(repr, missing))} in the run; it has: {', '.join(have)}")
+        df = df[df[column].astype(str).isin(keep)]
+    if trials:
+        have = list(dict.fromkeys(df["trial"].astype(str)))
+        keep = select_trials(have, trials)
+        if not keep and strict:
+            raise UsageError(f"no trial matches {trials!r}; the run has: {', '.join(have)}")
+        df = df[df["trial"].astype(str).isin(keep)]
+    return df
 
 
 # -- cells --------------------------------------------------------------------------------------

@@ -10,9 +10,9 @@ Python API::
 --params FILE``); the format is described in :mod:`imubench.tuning.params`.
 """
 from .grid import expand, parse_axis, parse_grid, parse_value
-from .params import FORMAT, load_params, save_params, validate_params
+from .params import FORMAT, load_params, save_params, saved_labels, validate_params
 from .search import STRATEGIES, STRATEGY_TITLES, TuneResult, default_metric, grid_search, reported_metrics
 
 __all__ = ["FORMAT", "STRATEGIES", "STRATEGY_TITLES", "TuneResult", "default_metric", "expand", "grid_search",
            "load_params", "parse_axis", "parse_grid", "parse_value", "reported_metrics", "save_params",
-           "validate_params"]
+           "saved_labels", "validate_params"]

@@ -8,9 +8,13 @@ Format (JSON)::
       "provenance": {"madgwick9d": {"strategy": "tagp", "metric": "total", ...}}
     }
 
-``params`` maps registered estimator names to parameter changes (the rest keep their
-defaults). A bare mapping ``{"madgwick": {"beta": 0.05}}`` is accepted too. ``provenance``
-records how each setting was found; it is informative only.
+``params`` maps estimator labels (a registered name, or ``NAME@TAG`` for a labelled variant)
+to parameter changes (the rest keep their defaults). ``imubench tune --save`` writes the TAGP
+setting twice: as ``NAME@tagp`` (the latest tuning) and as ``NAME@tagp-DATASETS`` (per tuning
+protocol, e.g. ``madgwick9d@tagp-broad``), so ``imubench run --params FILE -e
+madgwick9d,madgwick9d@tagp`` shows the default and the tuned filter side by side. A bare
+mapping ``{"madgwick": {"beta": 0.05}}`` is accepted too. ``provenance`` records how each
+setting was found; it is informative only.
 """
 from __future__ import annotations
 
@@ -20,9 +24,10 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ..core.errors import UsageError
-from ..estimators.base import canonical_name, estimator_class
+from ..estimators.base import estimator_class
+from ..runner.plan import canonical_label, split_label
 
-__all__ = ["FORMAT", "load_params", "save_params", "validate_params"]
+__all__ = ["FORMAT", "load_params", "save_params", "saved_labels", "validate_params"]
 
 FORMAT = "imubench-params/1"
 
@@ -33,15 +38,23 @@ def validate_params(params: Mapping[str, Mapping[str, Any]], source: str = "para
         raise UsageError(f"{source}: expected a mapping of estimator name to parameters, got {type(params).__name__}")
     out: dict[str, dict[str, Any]] = {}
     for name, p in params.items():
-        cls = estimator_class(name)  # UnknownNameError lists the valid names
+        cls = estimator_class(split_label(name)[0])  # UnknownNameError lists the valid names
         if not isinstance(p, Mapping):
             raise UsageError(f"{source}: parameters of '{name}' must be a mapping, got {type(p).__name__}")
         try:
             cls.check_param_names(p, name)
         except ValueError as exc:
             raise UsageError(f"{source}: {exc}") from None
-        out[canonical_name(name)] = dict(p)
+        out[canonical_label(name)] = dict(p)
     return out
+
+
+def saved_labels(estimator: str, datasets: list[str] | str) -> list[str]:
+    """The labels ``tune --save`` writes: ``NAME@tagp`` and ``NAME@tagp-DATASETS``
+    (``madgwick@tagp``, ``madgwick@tagp-broad+repoimu:train``)."""
+    protocol = "+".join(datasets) if not isinstance(datasets, str) else datasets
+    name = split_label(estimator)[0]
+    return [f"{name}@tagp", f"{name}@tagp-{protocol}"]
 
 
 def load_params(path: str | os.PathLike) -> dict[str, dict[str, Any]]:

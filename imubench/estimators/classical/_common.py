@@ -28,7 +28,7 @@ import numpy as np
 from ...core import quat as Q
 from ...core.quat import tilt_from_acc
 from ...core.trial import Sensors
-from ..base import Estimator
+from ..base import Estimator, EstimatorInputError
 
 __all__ = ["CompiledFilter", "sample_periods", "initial_attitude", "quat_from_acc_mag", "check_q0", "as_bool",
            "exp_half_step"]
@@ -106,19 +106,32 @@ def as_bool(v: Any) -> bool:
     return bool(v)
 
 
+#: ``q0`` values that name an initial state computed from the first sample
+Q0_STATES = ("broad",)
+
+
 def check_q0(q0: Any) -> np.ndarray | None:
-    """Validate a ``q0`` parameter: None or 4 numbers (normalised here), sensor -> ENU."""
-    if q0 is None:
+    """Validate a ``q0`` parameter: None, a named state (:data:`Q0_STATES`, returned as None
+    here; see :func:`initial_attitude`) or 4 numbers (normalised here), sensor -> ENU."""
+    if q0 is None or (isinstance(q0, str) and q0.strip().lower() in Q0_STATES):
         return None
     arr = np.asarray(q0, dtype=float).reshape(-1)
     if arr.shape != (4,) or not np.all(np.isfinite(arr)) or not np.linalg.norm(arr) > 0:
-        raise ValueError(f"q0 must be None or 4 finite numbers w, x, y, z (sensor -> ENU), got {q0!r}")
+        raise ValueError(f"q0 must be None, 'broad' or 4 finite numbers w, x, y, z (sensor -> ENU), got {q0!r}")
     return arr / np.linalg.norm(arr)
 
 
 def initial_attitude(s: Sensors, use_mag: bool, q0: Any = None) -> np.ndarray:
-    """Initial attitude (4,), sensor -> ENU: ``q0`` if given, else from the first sample
-    (accelerometer tilt for 6D, accelerometer + magnetometer TRIAD for 9D)."""
+    """Initial attitude (4,), sensor -> ENU: ``q0`` if given; ``"broad"``: BROAD's example code's
+    initial state from the first accelerometer and magnetometer samples
+    (:func:`~imubench.estimators.classical.conventions.broad_initial_quat`; needs a
+    magnetometer); else from the first sample (accelerometer tilt for 6D, accelerometer +
+    magnetometer TRIAD for 9D)."""
+    if isinstance(q0, str) and q0.strip().lower() == "broad":
+        if s.mag is None:
+            raise EstimatorInputError("q0='broad' (BROAD's initial state) needs a magnetometer; the trial has none")
+        from .conventions import broad_initial_quat
+        return broad_initial_quat(s.acc[0], s.mag[0])
     given = check_q0(q0)
     if given is not None:
         return given
@@ -168,7 +181,7 @@ class CompiledFilter(Estimator):
                         default = initial_attitude(s, use_mag)
                     q0[i, j] = default
                 else:
-                    q0[i, j] = check_q0(p["q0"])
+                    q0[i, j] = initial_attitude(s, use_mag, p["q0"])
         out = np.empty((len(params), int(starts[-1]), 4))
         self.kernel(gyr, acc, mag, dt, starts, q0, rows, out)
         return [out[:, starts[j]:starts[j + 1]] for j in range(len(sensors))]
