@@ -12,7 +12,8 @@ from ..report.render import rich_tables
 from ..report.tables import build_tables
 from ..runner.api import run
 from ..runner.executors import EXECUTORS
-from .common import EXIT_JOBS_FAILED, command_line, console, csv_list, err_console, plugin_option, run_params, user_errors
+from .common import (EXIT_JOBS_FAILED, command_line, console, csv_list, err_console, plugin_option, run_params,
+                     user_errors)
 
 
 @click.command("run")
@@ -23,7 +24,8 @@ from .common import EXIT_JOBS_FAILED, command_line, console, csv_list, err_conso
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
 @click.option("--data-root", type=click.Path(file_okay=False), default=None, help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="Run directory (default results/<run-id>).")
-@click.option("--set", "set_", multiple=True, metavar="EST.PARAM=VALUE", help="Estimator parameter by label, repeatable: --set madgwick.beta=0.03 --set madgwick@tuned.beta=0.05; "
+@click.option("--set", "set_", multiple=True, metavar="EST.PARAM=VALUE",
+              help="Estimator parameter by label, repeatable: --set madgwick.beta=0.03 --set madgwick@tuned.beta=0.05; "
                    "overrides the same parameter from --params (a note says so).")
 @click.option("--params", "params_file", type=click.Path(dir_okay=False, exists=True), default=None,
               help="JSON parameter file keyed by label (e.g. from `imubench tune --save`: NAME@tagp); entries for "

@@ -31,7 +31,8 @@ def _net_options(values) -> dict:
 @click.option("--model", "-m", default=None, help="modela, modelb, modelc, gru or grucf (case-insensitive); required unless --reproduce.")
 @click.option("--datasets", "-d", default=None, callback=csv_list,
               help="Comma-separated dataset specs, e.g. broad:train,repoimu:train; required unless --reproduce.")
-@click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder: best.pt, last.pt, log.csv, curve.png.")
+@click.option("--out", required=True, type=click.Path(file_okay=False),
+              help="Output folder: best.pt, last.pt, log.csv, curve.png.")
 @click.option("--data-root", type=click.Path(file_okay=False), default=None, help="Folder holding the real datasets.")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
 @click.option("--exclude", callback=csv_list, default=None, help="Globs on trial keys (dataset/name, comma-separated) to leave out.")
@@ -44,7 +45,8 @@ def _net_options(values) -> dict:
 @click.option("--weight-decay", type=float, default=0.0, show_default=True, help="Adam's L2 weight decay.")
 @click.option("--grad-clip", type=float, default=None, help="Max gradient norm (default: off for A/B/C, 1.0 for the GRU).")
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:1 or auto.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the initial weights and of every epoch's batches.")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of the initial weights and of every epoch's batches.")
 @click.option("--threads", type=int, default=1, show_default=True, help="torch CPU threads.")
 @click.option("--val-fraction", type=float, default=0.2, show_default=True, help="Share of each dataset's trials held out for validation.")
 @click.option("--val-trials", callback=csv_list, default=None, help="Explicit validation trials (dataset/name, comma-separated).")

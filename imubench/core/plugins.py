@@ -15,8 +15,8 @@ import os
 import re
 import sys
 import traceback
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 from .errors import UsageError
 
@@ -89,7 +89,9 @@ def load_plugin(spec: str) -> str:
         raise
     except Exception as exc:  # noqa: BLE001 - any failure of the user's code is reported the same way
         where = ""
-        frames = [f for f in traceback.extract_tb(exc.__traceback__) if not f.filename.startswith(str(Path(__file__).parent))]
+        here = str(Path(__file__).parent)
+        frames = [f for f in traceback.extract_tb(exc.__traceback__)
+                  if not f.filename.startswith((here, "<frozen"))]
         if frames:
             where = f" (at {frames[-1].filename}:{frames[-1].lineno})"
         raise PluginError(f"plugin {spec} failed to import: {type(exc).__name__}: {exc}{where}") from exc

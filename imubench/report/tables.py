@@ -30,7 +30,8 @@ from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from ..runner.rundir import cell_status, read_bool, tag_list
 
-__all__ = ["ErrorTable", "build_tables", "select_rows", "trial_groups", "format_number", "format_cell", "format_mean_ci", "BY", "DAGGER", "DIGITS"]
+__all__ = ["ErrorTable", "build_tables", "select_rows", "trial_groups", "format_number", "format_cell",
+           "format_mean_ci", "BY", "DAGGER", "DIGITS"]
 
 BY = ("trial", "group", "tag")
 DAGGER = "†"

@@ -21,9 +21,9 @@ import numpy as np
 
 from ..core.fastmetrics import evaluate_fast
 from ..core.metrics import METRICS
+from ..core.plugins import load_plugins
 from ..core.trial import Trial
 from ..datasets.base import get_dataset
-from ..core.plugins import load_plugins
 from ..estimators.base import Estimator, get_estimator, list_estimators, register_estimator
 from .plan import Job, TrialRef
 from .provenance import code_version

@@ -75,8 +75,8 @@ def test_env_plugins_and_a_broken_plugin(tmp_path):
     assert res.returncode == 0 and "t-envplugin" in res.stdout, res.stderr
     broken = tmp_path / "broken.py"
     broken.write_text("import numpy\nraise RuntimeError('no licence server')\n")
-    for args in (["run", "--plugin", str(broken), "-e", "gyro", "-d", "synthetic"], ["estimators", "--plugin", str(broken)],
-                 ["report", "--plugin", "no_such_module_xyz"]):
+    for args in (["run", "--plugin", str(broken), "-e", "gyro", "-d", "synthetic"],
+                 ["estimators", "--plugin", str(broken)], ["report", "--plugin", "no_such_module_xyz"]):
         res = _cli(*args)
         assert res.returncode == 2, (args, res.stderr)
         assert "error: plugin" in res.stderr and "Traceback" not in res.stderr
@@ -90,8 +90,8 @@ def test_entry_point_recipe_and_conflicts(tmp_path, make_plugin):
     distribution with another class under the same name: a conflict naming both."""
     env = make_plugin("t_recipe", PLUGIN.format(name="t-recipe"),
                       {"imubench.estimators": {"t-recipe": "t_recipe:Tilt"}})
-    code = ("import imubench; df = imubench.run('t-recipe', 'synthetic', trials=%r, executor='serial', out=%r);"
-            "print(df['status'].tolist())" % (TRIAL, str(tmp_path / "out")))
+    code = (f"import imubench; df = imubench.run('t-recipe', 'synthetic', trials={TRIAL!r}, executor='serial', "
+            f"out={str(tmp_path / 'out')!r}); print(df['status'].tolist())")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "['ok']"
@@ -157,11 +157,12 @@ def test_run_takes_estimator_instances(tmp_path):
 
 def test_labelled_variants_set_and_params_by_label(tmp_path):
     pfile = tmp_path / "p.json"
-    pfile.write_text(json.dumps({"madgwick@file": {"beta": 0.2}, "mahony": {"kp": 1.0}, "madgwick@tuned": {"beta": 0.5}}))
+    pfile.write_text(json.dumps({"madgwick@file": {"beta": 0.2}, "mahony": {"kp": 1.0},
+                                 "madgwick@tuned": {"beta": 0.5}}))
     out = tmp_path / "run"
-    res = CliRunner().invoke(main, ["run", "-e", "madgwick,madgwick@tuned,madgwick@file", "-d", "synthetic", "-t", TRIAL,
-                                    "--set", "madgwick@tuned.beta=0.03", "--params", str(pfile), "--out", str(out),
-                                    "--executor", "serial"])
+    res = CliRunner().invoke(main, ["run", "-e", "madgwick,madgwick@tuned,madgwick@file", "-d", "synthetic",
+                                    "-t", TRIAL, "--set", "madgwick@tuned.beta=0.03", "--params", str(pfile),
+                                    "--out", str(out), "--executor", "serial"])
     assert res.exit_code == 0, res.output
     assert "note: --set madgwick@tuned.beta=0.03 overrides 0.5 from --params" in res.output
     df = pd.read_csv(out / "metrics.csv")
