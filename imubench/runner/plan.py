@@ -155,7 +155,7 @@ def merge_params(file_params: dict[str, dict[str, Any]], set_params: dict[str, d
     for label, params in set_params.items():
         have = out.setdefault(canonical_label(label), {})
         for k, v in params.items():
-            if note is not None and k in have and have[k] != v:
+            if note is not None and k in have:
                 note(f"--set {label}.{k}={v} overrides {have[k]!r} from --params")
             have[k] = v
     return out
