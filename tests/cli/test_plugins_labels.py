@@ -271,3 +271,26 @@ def test_broad_9d_table_reproduces_from_the_cli(shared_data, tmp_path):
         for ours, key in ((r.total, "total_rmse_deg"), (r.heading, "heading_rmse_deg"),
                           (r.inclination, "inclination_rmse_deg")):
             assert abs(ours - p[key]) < 0.01, (r.trial, key, ours, p[key])
+
+
+def test_an_instance_of_an_interactive_class_runs_in_this_process(tmp_path):
+    code = textwrap.dedent(f'''
+        import warnings
+        import imubench
+        from imubench.estimators import Estimator
+        from imubench.estimators.floors import tilt_from_acc
+
+        class Typed(Estimator):
+            def __init__(self):
+                pass
+            def _estimate(self, s):
+                return tilt_from_acc(s.acc)
+
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            df = imubench.run([Typed()], "synthetic", trials={TRIAL!r}, out={str(tmp_path / "r")!r})
+        print(df["status"].tolist(), [str(w.message) for w in caught])
+    ''')
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=_env(), timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.startswith("['ok']") and "running in this process (executor='serial')" in res.stdout
