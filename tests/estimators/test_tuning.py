@@ -192,7 +192,9 @@ def test_tune_cli_prints_four_tables_and_saves(tmp_path):
     for title in ("(a) default", "(b) best common", "(c) per-trial", "(d) leave-one-trial-out"):
         assert title in res.output
     saved = load_params(f)
-    assert set(saved) == {"cf"} and saved["cf"]["tau"] in (0.3, 1.2, 2.1, 3.0)
+    # saved under labels (issue 15): `run --params FILE -e cf,cf@tagp` shows default and tuned side by side
+    assert set(saved) == {"cf@tagp", "cf@tagp-synthetic"} and saved["cf@tagp"]["tau"] in (0.3, 1.2, 2.1, 3.0)
+    assert saved["cf@tagp-synthetic"] == saved["cf@tagp"]
     full = json.loads((tmp_path / "r.json").read_text())
     assert len(full["settings"]) == 4 and len(full["trials"]) == 2
 
