@@ -80,6 +80,11 @@ def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, exe
     if not quiet:
         for t in rich_tables(tables):
             console.print(t)
+    if "data_warnings" in df.columns:
+        warned = df[df["data_warnings"].fillna("").astype(str) != ""].drop_duplicates(["dataset", "trial"])
+        for _, r in warned.iterrows():
+            err_console.print(f"[yellow]data warning[/] {r['dataset']}/{r['trial']}: {r['data_warnings']}",
+                              highlight=False, soft_wrap=True)
     failed = df[df["status"] == "failed"]
     for _, r in failed.iterrows():
         err_console.print(f"[red]failed[/] {r['dataset']}/{r['trial']} {r['estimator']}: {r['error']}", highlight=False)

@@ -63,9 +63,10 @@ class BroadDataset(CatalogAdapter):
                      self.path / "data_mat" / "trials.json"):
             if cand.is_file():
                 try:
-                    return json.loads(cand.read_text(encoding="utf-8"))["trials"]
-                except (ValueError, KeyError, UnicodeDecodeError) as exc:
+                    doc = json.loads(cand.read_text(encoding="utf-8"))
+                except (ValueError, UnicodeDecodeError) as exc:
                     raise DatasetFormatError(cand, "trials", f"not a BROAD trials.json: {exc}") from None
+                return _check_groups(cand, doc)
         return {}
 
     def read_arrays(self, name: str, fmt: str | None = None) -> tuple[Path, dict[str, np.ndarray], float]:
@@ -110,3 +111,26 @@ class BroadDataset(CatalogAdapter):
         return Trial(dataset=self.name, name=name, t=np.arange(n) / fs, fs=fs, gyr=a["imu_gyr"], acc=a["imu_acc"],
                      mag=a["imu_mag"], quat_ref=q, ref_frame="ENU", heading_valid=True, eval_mask=a["movement"],
                      tags=tuple(groups), source=str(path), meta=meta)
+
+
+def _check_groups(path: Path, doc: Any) -> dict[str, dict[str, Any]]:
+    """``doc["trials"]`` of a parsed trials.json, its shape checked: {trial: {"description": str,
+    "groups": [str, ...]}}; else a :class:`DatasetFormatError` naming the trial and field."""
+    if not isinstance(doc, dict) or "trials" not in doc:
+        kind = type(doc).__name__ if not isinstance(doc, dict) else f"an object with keys {sorted(doc)[:5]}"
+        raise DatasetFormatError(path, "trials", f"not a BROAD trials.json: expected an object with a 'trials' "
+                                 f"object, got {kind}")
+    trials = doc["trials"]
+    if not isinstance(trials, dict):
+        raise DatasetFormatError(path, "trials", f"expected an object {{trial: {{description, groups}}}}, got a "
+                                 f"{type(trials).__name__}")
+    for name, info in trials.items():
+        if not isinstance(info, dict):
+            raise DatasetFormatError(path, f"trials.{name}", f"expected an object with 'description' and 'groups', "
+                                     f"got a {type(info).__name__}")
+        groups = info.get("groups", [])
+        if not isinstance(groups, list) or not all(isinstance(g, str) for g in groups):
+            raise DatasetFormatError(path, f"trials.{name}.groups", f"expected a list of group names, got {groups!r}")
+        if not isinstance(info.get("description", ""), str):
+            raise DatasetFormatError(path, f"trials.{name}.description", "expected a string")
+    return trials

@@ -52,7 +52,10 @@ def check_time(path: Path, field: str, t: np.ndarray, row_offset: int = 0) -> No
 
 
 def check_finite(path: Path, field: str, arr: np.ndarray, row_offset: int = 0) -> None:
-    """Sensor samples must be finite: NaN/inf rows are an error naming the first row and count."""
+    """Sensor samples must be finite and present: NaN/inf rows are an error naming the first row
+    and count, a zero-length array an error too."""
+    if len(arr) == 0:
+        raise DatasetFormatError(path, field, "no samples (a zero-length array)")
     bad = ~np.all(np.isfinite(arr.reshape(len(arr), -1)), axis=1)
     if bad.any():
         raise DatasetFormatError(path, field, f"{int(bad.sum())} non-finite samples (first at row "

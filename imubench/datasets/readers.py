@@ -90,8 +90,9 @@ def _checked_rows(path: Path, df: pd.DataFrame, sep: str, skip: int, comment: st
 
 def _check_field_counts(path: Path, sep: str, skip: int, comment: str | None, n_rows: int) -> None:
     """Every data line must have as many fields as the others: pandas silently pads a line with a
-    missing field, which would shift the columns after it (the unterminated last line excepted:
-    it is dropped as possibly truncated)."""
+    missing field, and takes an extra field in the first data line for a column (padding every
+    other line), either of which shifts the columns after it (the unterminated last line
+    excepted: it is dropped as possibly truncated)."""
     with open(path, encoding="utf-8", errors="replace", newline="") as fh:
         text = fh.read()
     lines = text.splitlines()
@@ -103,11 +104,12 @@ def _check_field_counts(path: Path, sep: str, skip: int, comment: str | None, n_
         return
     counts = np.array([c for _, c in data])
     want = int(np.argmax(np.bincount(counts)))     # the layout's field count: the most common one
-    short = counts < want
-    if short.any():
-        k = int(np.argmax(short))
+    off = counts != want
+    if off.any():
+        k = int(np.argmax(off))
+        what = "a missing" if counts[k] < want else "an extra"
         raise DatasetFormatError(path, "file", f"line {data[k][0]} has {counts[k] + 1} fields, expected {want + 1} "
-                                 f"(a missing value shifts the columns after it); {int(short.sum())} such lines")
+                                 f"({what} value shifts the columns after it); {int(off.sum())} such lines")
 
 
 def _read_csv_fast(path, columns, sep, skiprows, header, allow_nan, integer, extra_ok, comment) -> CsvColumns | None:
@@ -308,7 +310,7 @@ def read_mat(path: Path, keys: Sequence[str], optional: Sequence[str] = ()) -> d
 
 
 def as_matrix(path: Path, field: str, value: Any, width: int, n: int | None = None) -> np.ndarray:
-    """``value`` as a float64 (n, width) array, else :class:`DatasetFormatError`."""
+    """``value`` as a float64 (n, width) array with n ≥ 1, else :class:`DatasetFormatError`."""
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -318,4 +320,6 @@ def as_matrix(path: Path, field: str, value: Any, width: int, n: int | None = No
     if arr.ndim != 2 or arr.shape[1] != width or (n is not None and arr.shape[0] != n):
         want = f"({n if n is not None else 'N'}, {width})"
         raise DatasetFormatError(path, field, f"expected shape {want}, got {arr.shape}")
+    if arr.shape[0] == 0:
+        raise DatasetFormatError(path, field, f"no samples (a zero-length array of shape {arr.shape})")
     return arr

@@ -89,6 +89,8 @@ class ErrorTable:
     trial_seen: np.ndarray | None = None
     trial_tags: dict[str, list[str]] = field(default_factory=dict)
     group_of: dict[str, str] = field(default_factory=dict)
+    #: failed physical data checks per trial (``metrics.csv``'s ``data_warnings``), trials without any left out
+    trial_warnings: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self):
         if self.trial_values is None:   # a plain per-trial table
@@ -242,6 +244,7 @@ def build_tables(df: pd.DataFrame, metric: str = "inclination", by: str = "trial
         ri = {r: i for i, r in enumerate(trials)}
         ci = {c: j for j, c in enumerate(cols)}
         trial_tags: dict[str, list[str]] = {}
+        trial_warnings: dict[str, str] = {}
         for _, r in sub.iterrows():
             i, j = ri[r["trial"]], ci[r["estimator"]]
             status[i, j] = cell_status(r, metric)
@@ -250,6 +253,9 @@ def build_tables(df: pd.DataFrame, metric: str = "inclination", by: str = "trial
             seen[i, j] = read_bool(r.get("seen_in_training", False))
             if r["trial"] not in trial_tags or not trial_tags[r["trial"]]:
                 trial_tags[r["trial"]] = tag_list(r.get("trial_tags"))
+            warning = r.get("data_warnings")
+            if isinstance(warning, str) and warning:
+                trial_warnings[r["trial"]] = warning
         info = {}
         for c in cols:
             rows_c = sub[sub["estimator"] == c]
@@ -262,7 +268,7 @@ def build_tables(df: pd.DataFrame, metric: str = "inclination", by: str = "trial
         labels, members, group_of = _rows(trials, trial_tags, by, tags, group_depth)
         t = ErrorTable(dataset, metric, labels, cols, *_aggregate(values, status, seen, members), column_info=info,
                        by=by, trials=trials, members=members, trial_values=values, trial_status=status,
-                       trial_seen=seen, trial_tags=trial_tags, group_of=group_of)
+                       trial_seen=seen, trial_tags=trial_tags, group_of=group_of, trial_warnings=trial_warnings)
         t.notes = _notes(t)
         tables.append(t)
     return tables
@@ -326,6 +332,8 @@ def _notes(t: ErrorTable) -> list[str]:
         notes.append("failed: the job failed (see the `error` column of metrics.csv).")
     if (t.status == "missing").any():
         notes.append("–: not run on this trial.")
+    for trial, warning in t.trial_warnings.items():
+        notes.append(f"data warning, {trial}: {warning} (`imubench datasets verify`; docs/datasets.md).")
     keys = t.tuning_keys()
     parts = []
     for c in t.columns:

@@ -23,6 +23,7 @@ from ..core.fastmetrics import evaluate_fast
 from ..core.metrics import METRICS
 from ..core.trial import Trial
 from ..datasets.base import get_dataset
+from ..datasets.consistency import annotate, blocking_reason, data_warnings
 from ..estimators.base import Estimator, get_estimator
 from .plan import Job, TrialRef
 from .provenance import code_version
@@ -40,7 +41,8 @@ class JobTimeout(Exception):
 
 
 def load_trial(ref: TrialRef) -> Trial:
-    """Load a trial in this worker (a small LRU cache keeps the last few)."""
+    """Load a trial in this worker (a small LRU cache keeps the last few), its physical data
+    checks in ``meta["data_checks"]`` (:func:`~imubench.datasets.consistency.annotate`)."""
     key = (ref.dataset, ref.name, ref.data_root, ref.transforms)
     if key in _TRIALS:
         _TRIALS.move_to_end(key)
@@ -49,7 +51,7 @@ def load_trial(ref: TrialRef) -> Trial:
         from ..transforms import apply_transforms
         trial = apply_transforms(load_trial(TrialRef(ref.dataset, ref.name, ref.data_root)), ref.transforms)
     else:
-        trial = get_dataset(ref.dataset, ref.data_root).load_trial(ref.name)
+        trial = annotate(get_dataset(ref.dataset, ref.data_root).load_trial(ref.name))
     _TRIALS[key] = trial
     while len(_TRIALS) > _MAX_TRIALS:
         _TRIALS.popitem(last=False)
@@ -125,9 +127,13 @@ def _run_one(job: Job, trial: Trial, fingerprint: str, cache: ResultCache | None
         "heading_valid": trial.heading_valid, "n_samples": trial.n, "fs": trial.fs,
         "trial_tags": ",".join(trial.tags),
         "seen_in_training": bool(callable(seen) and f"{trial.dataset}/{trial.name}" in seen()),
+        "data_warnings": data_warnings(trial),
     }
     t0 = time.perf_counter()
     try:
+        blocked = blocking_reason(trial, tags.uses_mag)
+        if blocked:
+            raise ValueError(blocked)
         with _time_limit(job.timeout_s):
             q = est.estimate(trial)
         duration = time.perf_counter() - t0

@@ -88,6 +88,7 @@ COLUMNS: tuple[Column, ...] = (
     Column("n_samples", int, "samples in the trial"),
     Column("fs", float, "the trial's sampling rate (Hz)"),
     Column("trial_tags", str, "the trial's tags joined by ','"),
+    Column("data_warnings", str, "the trial's failed physical data checks, 'check: message; …' ('' = none)"),
     Column("trial_fingerprint", str, "content hash of the trial data"),
     Column("job_id", str, "hash of estimator, parameters, trial and transforms"),
 )
