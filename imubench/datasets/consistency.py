@@ -54,7 +54,7 @@ RATE_WINDOW_S = 0.05
 MOVING_RAD_S = 0.3
 MIN_MOVING_WINDOWS = 20
 #: ratio |ω_ref| / |ω_gyr| must lie within [1/RATE_SCALE_TOL, RATE_SCALE_TOL]
-RATE_SCALE_TOL = 1.3
+RATE_SCALE_TOL = 1.2
 #: RMS of ω_ref − ω_gyr over the moving windows relative to the RMS of ω_ref (both in the sensor
 #: frame: the adapter aligns them)
 RATE_RESIDUAL_MAX = 0.8
@@ -144,13 +144,13 @@ def physics_measures(trial: Trial) -> dict[str, Any]:
 
 def _scale_hint(ratio: float) -> str:
     """What a ratio |ω_ref| / |ω_gyr| far from 1 most likely means."""
-    for factor, text in ((np.degrees(1.0), "the gyroscope is in deg/s"), (1 / np.degrees(1.0), "the gyroscope is "
-                          "in rad/s but the reference's time in … or the gyro divided by 57.3"),
-                         (1e-3, "time is in ms (or the gyroscope in mrad/s)"), (1e3, "time is in ks or "
-                          "the gyroscope in krad/s")):
-        if abs(np.log(ratio * factor)) < 0.1:
+    deg = float(np.degrees(1.0))
+    for factor, text in ((1 / deg, "the gyroscope is in deg/s"),
+                         (deg, "the gyroscope is 57.3× too small (rad/s converted as if it were deg/s?)"),
+                         (1e-3, "time is in ms (or the gyroscope in mrad/s)"), (1e-6, "time is in µs")):
+        if abs(np.log(ratio / factor)) < 0.1:
             return text
-    return f"the time base or sampling rate is wrong by a factor {ratio:.3g} (a wrong sampling_rate?)"
+    return f"the time base or sampling rate is wrong by a factor {ratio:.3g} (a wrong sampling_rate attribute?)"
 
 
 def physics_findings(trial: Trial, m: dict[str, Any] | None = None) -> list[Finding]:

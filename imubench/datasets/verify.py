@@ -10,7 +10,10 @@ Checks per trial (each a :class:`Problem` with a severity):
   and repeated (stale) gyroscope samples while turning;
 - ``gyro_clipping``: plateaus at the extreme gyroscope value (saturation);
 - ``quat_norm``: reference quaternions in the file that are not unit (normalised on load);
-- ``reference_consistency``: the reference disagrees with the gyroscope or accelerometer.
+- ``reference_consistency``: the reference disagrees with the gyroscope or accelerometer;
+- the physical checks of :mod:`imubench.datasets.consistency` (flat-lined sensors, gravity at rest,
+  sampling rate, a long time gap, spikes, the gyroscope against the reference's own angular rate,
+  the reference's "up" against gravity): each failed one is an error (the command exits 1).
 """
 from __future__ import annotations
 
@@ -24,6 +27,7 @@ import numpy as np
 from ..core.trial import Trial
 from .base import DatasetAdapter, get_dataset
 from .config import dataset_entry
+from .consistency import physics_findings
 from .readers import sha256_file
 
 __all__ = ["Problem", "TrialReport", "verify_dataset", "verify_trial", "gyro_clipping", "nan_spans"]
@@ -184,6 +188,9 @@ def verify_trial(trial: Trial) -> list[Problem]:
                              f"{gd:.1f}° (median)"))
     if meta_ref.get("independent") is False:
         probs.append(Problem("reference_consistency", "info", "reference is not independent of the IMU under test"))
+    for f in physics_findings(trial):
+        what = {"all": " (jobs on this trial fail)", "mag": " (9D jobs on this trial fail)"}.get(f.blocks, "")
+        probs.append(Problem(f.check, "error", f.message + what))
     return probs
 
 
