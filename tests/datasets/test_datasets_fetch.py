@@ -15,17 +15,20 @@ from click.testing import CliRunner
 from imubench.cli import main
 from imubench.datasets import get_dataset
 from imubench.datasets.fetch import (ChecksumError, Download, FetchError, FetchUnavailableError, UnsafeArchiveError,
-                                     download, extract_archive, fetch_dataset)
+                                     check_archive, download, extract_archive, fetch_dataset)
 
 import published_layouts as L
 
 
 class Server:
     """Serves ``files`` ({path: bytes}) with HTTP Range support; ``cut`` paths lose the connection
-    halfway through their first response; ``ignore_range`` answers Range requests with 200."""
+    halfway through their first response, ``cut_at`` ({path: n}) after n bytes of it;
+    ``no_length`` paths are sent without Content-Length (the end is the closed connection, as
+    GitHub's archives are streamed; a Range answer's total is ``*``); ``ignore_range`` answers
+    Range requests with 200."""
 
     def __init__(self):
-        self.files, self.cut, self.requests = {}, set(), []
+        self.files, self.cut, self.cut_at, self.no_length, self.requests = {}, set(), {}, set(), []
         self.ignore_range = False
         outer = self
 
@@ -43,14 +46,19 @@ class Server:
                     self.end_headers()
                     return
                 self.send_response(206 if start else 200)
+                unknown = self.path in outer.no_length
                 if start:
-                    self.send_header("Content-Range", f"bytes {start}-{len(data) - 1}/{len(data)}")
-                self.send_header("Content-Length", str(len(data) - start))
+                    self.send_header("Content-Range", f"bytes {start}-{len(data) - 1}/{'*' if unknown else len(data)}")
+                if unknown:
+                    self.close_connection = True
+                else:
+                    self.send_header("Content-Length", str(len(data) - start))
                 self.end_headers()
                 body = data[start:]
-                if self.path in outer.cut:
+                if self.path in outer.cut or self.path in outer.cut_at:
                     outer.cut.discard(self.path)
-                    self.wfile.write(body[: len(body) // 2])
+                    n = outer.cut_at.pop(self.path, len(body) // 2)
+                    self.wfile.write(body[:n])
                     self.wfile.flush()
                     self.close_connection = True
                     return
@@ -354,3 +362,144 @@ def test_sassari_fetch_names_a_missing_file(tmp_path, server, monkeypatch):
     with pytest.raises(FetchError, match=r"does not contain slow_v4\.mat .*found: 1619619646-3053265616\.png, "
                                          r"LICENSE\.txt, README\.md, fast_v4\.mat, medium_v4\.mat"):
         fetch_dataset("sassari", tmp_path / "root", progress=False)
+
+
+# -- size and ratio budget for every format and member (issue 14 §5) ------------------------------------------
+class Zeros(io.RawIOBase):
+    """``n`` zero bytes, produced as read (a bomb's payload without holding it in memory)."""
+
+    def __init__(self, n):
+        self.left = n
+
+    def readable(self):
+        return True
+
+    def readinto(self, b):
+        k = min(len(b), self.left)
+        b[:k] = bytes(k)
+        self.left -= k
+        return k
+
+
+def tar_of(members, mode="w") -> bytes:
+    """A tar (``mode`` "w", "w:gz", "w:bz2", "w:xz") of ``members`` [(name, bytes or int zeros)]."""
+    buf = io.BytesIO()
+    with tarfile.open(fileobj=buf, mode=mode) as tf:
+        for name, data in members:
+            size = data if isinstance(data, int) else len(data)
+            tf.addfile(tinfo(name, size=size), Zeros(data) if isinstance(data, int) else io.BytesIO(data))
+    return buf.getvalue()
+
+
+TAR_MODES = {"tar": "w", "tar.gz": "w:gz", "tar.bz2": "w:bz2", "tar.xz": "w:xz"}
+
+
+@pytest.mark.parametrize("fmt", sorted(TAR_MODES))
+def test_tar_bomb_is_refused_in_every_compression_before_anything_is_written(tmp_path, fmt):
+    """tar had no ratio check: 850 B of tar.bz2 unpacked to 1 GiB. Here 64 MiB of zeros."""
+    data = tar_of([("ok.txt", b"fine"), ("zeros.bin", (2 if fmt == "tar" else 64) << 20)], TAR_MODES[fmt])
+    archive = tmp_path / f"bomb.{fmt}"
+    archive.write_bytes(data)
+    # plain tar and gzip cannot exceed ~1030:1; their budget is held with tighter limits
+    limits = {"tar": {"max_total_bytes": 1 << 20}, "tar.gz": {"max_ratio": 500.0}}.get(fmt, {})
+    pattern = r"unpacks to more than" if fmt == "tar" else r"over \d+:1 \(limit\): a decompression bomb"
+    with pytest.raises(UnsafeArchiveError, match=pattern):
+        extract_archive(archive, tmp_path / "t", **limits)
+    assert not any((tmp_path / "t").iterdir())
+    with pytest.raises(UnsafeArchiveError, match=pattern):
+        check_archive(archive, **limits)
+    assert len(data) < (3 << 20 if fmt == "tar" else 200_000)
+
+
+def test_zip_of_many_small_bomb_members_is_refused(tmp_path):
+    """zip members of 1 MiB or less skipped the ratio check: 87 KB unpacked to 600 MiB."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_BZIP2) as zf:
+        for k in range(40):
+            zf.writestr(f"part{k:02d}.bin", bytes(512 << 10))
+    archive = tmp_path / "small.zip"
+    archive.write_bytes(buf.getvalue())
+    assert archive.stat().st_size < 20_000
+    with pytest.raises(UnsafeArchiveError, match=r"expands \d+:1|over 1000:1"):
+        extract_archive(archive, tmp_path / "t")
+    assert not any((tmp_path / "t").iterdir())
+
+
+def test_honest_archives_of_every_format_extract(tmp_path):
+    rng = np.random.default_rng(3)
+    files = [("d/a.bin", rng.bytes(70_000)), ("d/b.txt", b"x" * 100_000), ("c.csv", b"1;2;3\n" * 5000)]
+    for fmt, mode in TAR_MODES.items():
+        archive = tmp_path / f"ok.{fmt}"
+        archive.write_bytes(tar_of(files, mode))
+        out = extract_archive(archive, tmp_path / fmt)
+        assert sorted(p.relative_to(tmp_path / fmt).as_posix() for p in out) == sorted(n for n, _ in files)
+        assert (tmp_path / fmt / "d" / "a.bin").read_bytes() == files[0][1]
+    archive = tmp_path / "ok.zip"
+    archive.write_bytes(zip_bytes([(n, d, zipfile.ZIP_DEFLATED) for n, d in files]))
+    assert len(extract_archive(archive, tmp_path / "zip")) == 3
+
+
+# -- incomplete downloads (issue 14 §5) ------------------------------------------------------------------------
+THREE = [("repo/a.txt", b"a" * 3000), ("repo/b.txt", b"b" * 3000), ("repo/c.txt", b"c" * 3000)]
+
+
+def test_tar_cut_at_a_member_boundary_is_not_extracted(tmp_path):
+    data = tar_of(THREE)
+    cut = 2 * (512 + 3072)                              # header + data (padded to 512) of two members
+    archive = tmp_path / "cut.tar"
+    archive.write_bytes(data[:cut])
+    with pytest.raises(FetchError, match=r"ends after member 'repo/b.txt' without its end-of-archive marker"):
+        extract_archive(archive, tmp_path / "t")
+    assert not list((tmp_path / "t").rglob("*.txt"))
+
+
+def test_truncated_tar_gz_is_a_clear_error(tmp_path, server):
+    data = tar_of([(n, np.random.default_rng(4).bytes(50_000)) for n, _ in THREE], "w:gz")
+    archive = tmp_path / "cut.tar.gz"
+    archive.write_bytes(data[: len(data) // 2])
+    with pytest.raises(FetchError, match=r"truncated or corrupted"):
+        extract_archive(archive, tmp_path / "t")
+    server.files["/cut.tar.gz"] = data[: len(data) // 2]          # what the server has is cut: no resume helps
+    server.no_length.add("/cut.tar.gz")
+    root = tmp_path / "root"
+    res = CliRunner().invoke(main, ["datasets", "fetch", "repoimu", "--data-root", str(root), "--no-progress",
+                                    "--url", server.url("/cut.tar.gz")])
+    out = " ".join(res.output.split())
+    assert res.exit_code == 1 and "Aborted!" not in out, out
+    assert "download incomplete: the archive is truncated or corrupted" in out and "kept in" in out
+    assert (root / ".downloads" / "cut.tar.gz.part").is_file() and not (root / ".downloads" / "cut.tar.gz").exists()
+    assert not (root / "repoimu").exists() or not list((root / "repoimu").rglob("*.txt"))
+
+
+@pytest.mark.parametrize("fmt", ["tar", "tar.gz", "zip"])
+def test_download_cut_without_content_length_is_kept_as_part_and_resumed(tmp_path, server, fmt):
+    if fmt == "zip":
+        data = zip_bytes([(n, d, zipfile.ZIP_DEFLATED) for n, d in THREE])
+        cut = len(data) // 2
+    else:
+        data = tar_of(THREE, TAR_MODES[fmt])
+        cut = 2 * (512 + 3072) if fmt == "tar" else len(data) // 2   # the tar at a member boundary
+    path = f"/three.{fmt}"
+    server.files[path] = data
+    server.no_length.add(path)
+    server.cut_at[path] = cut
+    root = tmp_path / "root"
+    dl = [Download(server.url(path), strip=1)]
+    with pytest.raises(FetchError, match=r"download incomplete: .*kept in .*\.part .*run the command again to resume"):
+        fetch_dataset("repoimu", root, dl, progress=False)
+    part = root / ".downloads" / f"three.{fmt}.part"
+    assert part.stat().st_size == cut and not (root / ".downloads" / f"three.{fmt}").exists()
+    assert not (root / "repoimu").exists() or not list((root / "repoimu").rglob("*.txt"))
+    res = fetch_dataset("repoimu", root, dl, progress=False)         # the next run resumes and completes
+    assert res.extracted == 3 and (root / "repoimu" / "c.txt").read_bytes() == THREE[2][1]
+    assert [r for p, r in server.requests if p == path][-1] == f"bytes={cut}-"
+    assert (root / ".downloads" / f"three.{fmt}").read_bytes() == data and not part.exists()
+
+
+def test_file_without_length_or_sha256_is_not_taken_as_complete(tmp_path, server):
+    server.files["/blob.bin"] = b"x" * 5000
+    server.no_length.add("/blob.bin")
+    with pytest.raises(FetchError, match=r"cannot tell whether the download is complete .*kept in .*blob.bin.part"):
+        download(server.url("/blob.bin"), tmp_path / "blob.bin", progress=False)
+    path, got = download(server.url("/blob.bin"), tmp_path / "blob.bin", sha(b"x" * 5000), progress=False)
+    assert path.read_bytes() == b"x" * 5000 and got == sha(b"x" * 5000)
