@@ -161,13 +161,14 @@ def physics_findings(trial: Trial, m: dict[str, Any] | None = None) -> list[Find
         flat = m.get(f"{key}_flat_axes")
         if flat:
             name = {"gyr": "gyroscope", "acc": "accelerometer", "mag": "magnetometer"}[key]
-            val = getattr(trial, key)[0]
-            out.append(Finding(f"{key if key != 'gyr' else 'gyro'}_flat", f"{name} axis {', '.join(flat)} never changes "
-                               f"(constant {', '.join(f'{v:g}' for v in val)}): a flat-lined or missing sensor", blocks))
+            first = ", ".join(f"{v:g}" for v in getattr(trial, key)[0])
+            out.append(Finding(f"{key if key != 'gyr' else 'gyro'}_flat", f"{name} axis {', '.join(flat)} never "
+                               f"changes (constant {first}): a flat-lined or missing sensor", blocks))
     g = m["rest_gravity_m_s2"]
     if np.isfinite(g) and abs(g / NOMINAL_GRAVITY - 1) > GRAVITY_TOL:
-        out.append(Finding("gravity_at_rest", f"median |acc| at rest = {g:.3g} m/s² over {m['rest_samples']} samples, "
-                           f"expected {NOMINAL_GRAVITY} ± {GRAVITY_TOL:.0%} (accelerometer units or scale wrong?)", "all"))
+        out.append(Finding("gravity_at_rest", f"median |acc| at rest = {g:.3g} m/s² over {m['rest_samples']} "
+                           f"samples, expected {NOMINAL_GRAVITY} ± {GRAVITY_TOL:.0%} (accelerometer units or scale "
+                           "wrong?)", "all"))
     lo, hi = RATE_RANGE_HZ
     if not lo <= m["fs_hz"] <= hi:
         out.append(Finding("sample_rate", f"sampling rate {m['fs_hz']:.4g} Hz is outside {lo:g}–{hi:g} Hz: time in ms "

@@ -14,7 +14,6 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-
 import published_layouts as L
 
 BROAD_STEM = "07_undisturbed_fast_rotation_B"

@@ -8,12 +8,12 @@ them are in docs/datasets.md).
 """
 import json
 
+import bad_data as B
 import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-import bad_data as B
 from imubench.cli import main
 from imubench.core import quat as Q
 from imubench.datasets import DatasetFormatError, get_dataset
@@ -121,11 +121,13 @@ def test_a_flat_magnetometer_fails_only_9d_jobs(tmp_path):
 def test_trials_json_that_is_a_list_is_a_named_error(tmp_path):
     B.broad_copy(tmp_path, "good")
     trials = tmp_path / "broad" / "trials.json"
+    stem = B.BROAD_STEM
     for text, field in (("[1, 2]", "trials"), ('{"trials": [1, 2]}', "trials"),
-                        (json.dumps({"trials": {B.BROAD_STEM: ["rotation"]}}), f"trials.{B.BROAD_STEM}"),
-                        (json.dumps({"trials": {B.BROAD_STEM: {"groups": "rotation"}}}), f"trials.{B.BROAD_STEM}.groups")):
+                        (json.dumps({"trials": {stem: ["rotation"]}}), f"trials.{stem}"),
+                        (json.dumps({"trials": {stem: {"groups": "rotation"}}}), f"trials.{stem}.groups")):
         trials.write_text(text)
-        with pytest.raises(DatasetFormatError, match=rf"trials.json: field '{field}': (not a BROAD trials.json: )?expected"):
+        with pytest.raises(DatasetFormatError, match=rf"trials.json: field '{field}': (not a BROAD trials.json: )?"
+                                                     "expected"):
             get_dataset("broad", tmp_path).load_trial(B.BROAD_STEM)
     code, out = _verify(tmp_path, "broad")
     assert code == 1 and "DatasetFormatError" in out and "trials.json" in out
