@@ -176,7 +176,8 @@ def physics_findings(trial: Trial, m: dict[str, Any] | None = None) -> list[Find
     if m["longest_gap_s"] > GAP_MAX_S and m["longest_gap_periods"] > GAP_MAX_PERIODS:
         out.append(Finding("time_gaps", f"a {m['longest_gap_s']:.3g} s gap in the samples at t = "
                            f"{m['longest_gap_at_s']:.1f} s ({m['longest_gap_periods']:.0f} periods): a recording "
-                           "interruption (an estimator coasts through it)"))
+                           "interruption that an estimator integrates over as one step; split the trial there",
+                           "all"))
     if m["acc_max_m_s2"] > ACC_MAX_M_S2:
         out.append(Finding("acc_spikes", f"max |acc| = {m['acc_max_m_s2']:.3g} m/s², beyond any accelerometer's "
                            f"range ({ACC_MAX_M_S2:g} m/s²): corrupted samples"))

@@ -31,7 +31,7 @@ MATRIX = {
     ("repoimu", "zero_gyro"): ("gyro_flat", "fails"),
     ("repoimu", "gyro_deg_s"): ("gyro_rate_scale", "fails"),
     ("repoimu", "time_ms"): ("gyro_rate_scale", "fails"),
-    ("repoimu", "gap_30s"): ("time_gaps", "warns"),
+    ("repoimu", "gap_30s"): ("time_gaps", "fails"),
     ("repoimu", "extra_field_first_row"): ("line 3 has 15 fields, expected 14 (an extra value", "fails"),
     ("repoimu", "extra_field_inside"): ("Expected 14 fields in line", "fails"),
 }
