@@ -9,6 +9,7 @@ from rich.table import Table
 
 from ..core.registry import RegistryConflict
 from ..estimators.base import REGISTRY, estimator_class, list_estimators
+from ..report.terminal import print_table
 from .common import EXIT_CHECK_FAILED, console, err_console, plugin_option, user_errors
 
 CHECK_STYLE = {"passed": "green", "failed": "bold red", "xfailed": "yellow", "xpassed": "yellow", "skipped": "dim"}
@@ -39,7 +40,6 @@ def _check(name: str) -> None:
     if failed:
         err_console.print(f"[bold red]{name} fails:[/] {', '.join(failed)}", highlight=False)
         sys.exit(EXIT_CHECK_FAILED)
-from ..report.terminal import print_table
 
 
 @click.command("estimators")
