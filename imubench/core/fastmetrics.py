@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from .jit import njit
 
 __all__ = ["FAST_METRICS", "grid_metrics", "evaluate_fast"]
 
@@ -18,7 +19,7 @@ __all__ = ["FAST_METRICS", "grid_metrics", "evaluate_fast"]
 FAST_METRICS = ("total", "heading", "inclination", "total_aligned", "total_yawfree")
 
 
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def _err(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
     """e = a ⊗ b* (earth-frame error of estimate a w.r.t. reference b)."""
     bx, by, bz = -bx, -by, -bz
@@ -28,12 +29,12 @@ def _err(aw, ax, ay, az, bw, bx, by, bz):  # pragma: no cover - compiled
             aw * bz + ax * by - ay * bx + az * bw)
 
 
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def _total(w, x, y, z):  # pragma: no cover - compiled
     return 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w))
 
 
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def _half_angle(X, Y):  # pragma: no cover - compiled
     """(cos(θ/2), sin(θ/2)) of θ = atan2(Y, X), algebraically (no trigonometric calls)."""
     r = math.sqrt(X * X + Y * Y)
@@ -48,14 +49,14 @@ def _half_angle(X, Y):  # pragma: no cover - compiled
     return 0.5 * Y / (r * sn), sn
 
 
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def _yawfree(w, x, y, z):  # pragma: no cover - compiled
     """Rz(−yaw) ⊗ q with the ZYX yaw of q (``core.quat.remove_heading``)."""
     c, s = _half_angle(1.0 - 2.0 * (y * y + z * z), 2.0 * (w * z + x * y))
     return (c * w + s * z, c * x + s * y, c * y - s * x, c * z - s * w)
 
 
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def _grid_metrics(q_est, q_ref, mask, want, out, offsets):  # pragma: no cover - compiled
     n = q_ref.shape[0]
     for p in range(q_est.shape[0]):

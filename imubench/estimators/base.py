@@ -63,6 +63,9 @@ class Estimator:
     param_help: ClassVar[dict[str, str]] = {}
     #: how default parameters were chosen (shown in reports)
     tuning: ClassVar[str] = "library defaults"
+    #: distributions whose version can change the estimate (beyond numpy and numba, which every
+    #: job uses): part of the result cache's key
+    packages: ClassVar[tuple[str, ...]] = ()
 
     # -- parameters -------------------------------------------------------------------
     @classmethod

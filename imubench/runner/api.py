@@ -99,9 +99,13 @@ def _estimator_info(specs: list[EstimatorSpec]) -> dict[str, Any]:
         cls = estimator_class(s.name)
         est = cls(**s.param_dict)
         token = getattr(est, "cache_token", None)
+        try:
+            checkpoint = token() if callable(token) else None
+        except (OSError, ValueError) as exc:  # its jobs fail with the reason
+            checkpoint = f"unreadable: {exc}"
         info[s.label] = {"name": s.name, "class": f"{cls.__module__}.{cls.__qualname__}", "params": s.param_dict,
-                         "tags": cls.tags.as_dict(), "tuning": cls.tuning,
-                         "checkpoint": token() if callable(token) else None}
+                         "tags": cls.tags.as_dict(), "tuning": cls.tuning, "packages": list(cls.packages),
+                         "checkpoint": checkpoint}
     return info
 
 

@@ -22,7 +22,7 @@ import numpy as np
 from ..core.fastmetrics import evaluate_fast
 from ..core.metrics import METRICS
 from ..core.trial import Trial
-from ..datasets.base import get_dataset
+from ..datasets.base import dataset_class, get_dataset
 from ..estimators.base import Estimator, get_estimator
 from .plan import Job, TrialRef
 from .provenance import code_version
@@ -99,16 +99,21 @@ def _base_row(job: Job) -> dict[str, Any]:
 
 
 def cache_key(job: Job, est: Estimator, fingerprint: str) -> str:
-    """The job's content address: estimator, parameters, code (and checkpoint) version, trial data."""
+    """The job's content address: estimator, parameters, code version (package code, declared
+    package versions, the adapter), checkpoint content (``cache_token``) and the trial's data."""
     token = getattr(est, "cache_token", None)
-    version = code_version(est) + (f":{token()}" if callable(token) else "")
+    version = code_version(est, dataset_class(job.trial.dataset)) + (f":{token()}" if callable(token) else "")
     return ResultCache.key(job.estimator.name, job.estimator.param_dict, version, fingerprint)
 
 
 def cached_row(job: Job, cache: ResultCache, fingerprint: str) -> dict[str, Any] | None:
     """The job's row from the cache, or None (checked by the planner, so no worker is needed)."""
     est = get_estimator(job.estimator.name, **job.estimator.param_dict)
-    hit = cache.get(cache_key(job, est, fingerprint))
+    try:
+        key = cache_key(job, est, fingerprint)
+    except (OSError, ValueError):  # e.g. a missing checkpoint: the worker reports it as the job's failure
+        return None
+    hit = cache.get(key)
     if hit is None:
         return None
     return {**_base_row(job), **hit, "cached": True, "trial_fingerprint": fingerprint}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import inspect
+import json
 import os
 import platform
 import subprocess
@@ -13,24 +14,33 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from .. import __version__
-from ..core import metrics as metrics_mod
+from ..core.codehash import PACKAGE_DIR, code_hash
 
 PACKAGES = ("numpy", "scipy", "pandas", "numba", "torch", "ahrs", "vqf", "filterpy", "riann", "onnxruntime",
             "h5py", "dask", "distributed", "matplotlib", "click", "rich", "tabulate")
 
 
-def package_versions() -> dict[str, str | None]:
-    out: dict[str, str | None] = {}
-    for name in PACKAGES:
+#: distributions every job runs through: arrays, compiled kernels and metrics, dataset readers
+RESULT_PACKAGES = ("numpy", "numba", "scipy", "pandas", "h5py")
+_VERSIONS: dict[str, str | None] = {}
+
+
+def package_version(name: str) -> str | None:
+    """Installed version of distribution ``name`` (None if absent), looked up once per process."""
+    if name not in _VERSIONS:
         try:
-            out[name] = version(name)
+            _VERSIONS[name] = version(name)
         except PackageNotFoundError:
-            out[name] = None
-    return out
+            _VERSIONS[name] = None
+    return _VERSIONS[name]
+
+
+def package_versions() -> dict[str, str | None]:
+    return {name: package_version(name) for name in PACKAGES}
 
 
 _ROOT = Path(__file__).resolve().parents[2]   # the checkout: imubench/runner/provenance.py -> repo
-_CODE_VERSIONS: dict[type, str] = {}
+_CODE_VERSIONS: dict[tuple, str] = {}
 
 
 def _git(*args: str) -> str | None:
@@ -62,19 +72,41 @@ def git_commit() -> str | None:
     return commit + ("+dirty" if git_dirty() else "")
 
 
-def code_version(est: Any) -> str:
-    """The result cache's code version of an estimator: hash of the imubench version and the
-    source of the estimator's module and of :mod:`imubench.core.metrics` (16 hex digits)."""
+def result_packages(*classes: Any) -> tuple[str, ...]:
+    """:data:`RESULT_PACKAGES` plus the ``packages`` declared by ``classes`` (an estimator's,
+    an adapter's), sorted."""
+    return tuple(sorted({*RESULT_PACKAGES, *(p for c in classes for p in getattr(c, "packages", ()))}))
+
+
+def _outside_source(cls: type) -> str:
+    """Source of ``cls``'s module when it lives outside the imubench package (a plugin, a
+    notebook); ``""`` inside, where :func:`~imubench.core.codehash.code_hash` covers it."""
+    mod = inspect.getmodule(cls)
+    path = getattr(mod, "__file__", None)
+    if path and Path(path).resolve().is_relative_to(PACKAGE_DIR):
+        return ""
+    for obj in (mod, cls):
+        try:
+            return inspect.getsource(obj)
+        except (OSError, TypeError):
+            continue
+    return repr(cls)
+
+
+def code_version(est: Any, adapter: type | None = None) -> str:
+    """The result cache's code version of an estimator (16 hex digits): the imubench version, the
+    hash of the package code a job runs through (:func:`~imubench.core.codehash.code_hash`), the
+    estimator's class, the versions of :func:`result_packages`, and the source of an estimator or
+    dataset ``adapter`` class defined outside the package."""
     cls = type(est)
-    if cls not in _CODE_VERSIONS:
-        h = hashlib.sha256(__version__.encode())
-        for obj in (cls, metrics_mod):
-            try:
-                h.update(inspect.getsource(inspect.getmodule(obj)).encode())
-            except (OSError, TypeError):
-                h.update(repr(obj).encode())
-        _CODE_VERSIONS[cls] = h.hexdigest()[:16]
-    return _CODE_VERSIONS[cls]
+    classes = (cls,) if adapter is None else (cls, adapter)
+    versions = tuple((p, package_version(p)) for p in result_packages(*classes))
+    memo = (classes, versions, code_hash())
+    if memo not in _CODE_VERSIONS:
+        payload = [__version__, code_hash(), f"{cls.__module__}.{cls.__qualname__}", versions,
+                   [_outside_source(c) for c in classes]]
+        _CODE_VERSIONS[memo] = hashlib.sha256(json.dumps(payload).encode()).hexdigest()[:16]
+    return _CODE_VERSIONS[memo]
 
 
 def source_version(*subpackages: str) -> dict[str, Any]:

@@ -50,15 +50,12 @@ def test_git_commit_and_dirty_flags(checkout):
     assert provenance.source_version("estimators/learned")["git_dirty"] is False
 
 
-def test_estimator_code_version_hashes_its_module_and_the_metrics(monkeypatch):
-    import inspect
-
-    from imubench.core import metrics
+def test_estimator_code_version_hashes_its_class_and_the_package_code(monkeypatch):
+    """An edit of any module a job runs through (the metrics included) changes the package code
+    hash (tests/runner/test_cache_key.py edits a copy of the package); here that hash is faked."""
     est = get_estimator("madgwick")
     v = provenance.code_version(est)
     assert len(v) == 16 and v == provenance.code_version(get_estimator("madgwick", beta=0.3))
     assert v != provenance.code_version(get_estimator("ekf"))
-    getsource = inspect.getsource
-    monkeypatch.setattr(provenance, "_CODE_VERSIONS", {})
-    monkeypatch.setattr(inspect, "getsource", lambda obj: getsource(obj) + ("#" if obj is metrics else ""))
+    monkeypatch.setattr(provenance, "code_hash", lambda: "metrics-edited")
     assert provenance.code_version(est) != v

@@ -22,9 +22,9 @@ from typing import Any, Callable, ClassVar, Mapping, Sequence
 
 import math
 
-import numba
 import numpy as np
 
+from ...core.jit import njit
 from ...core import quat as Q
 from ...core.quat import tilt_from_acc
 from ...core.trial import Sensors
@@ -37,7 +37,7 @@ __all__ = ["CompiledFilter", "sample_periods", "initial_attitude", "quat_from_ac
 UNIFORM_RTOL = 1e-6
 
 
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def exp_half_step(gx, gy, gz, h):  # pragma: no cover - compiled
     """``exp(ω h / 2)`` as ``(w, x, y, z)`` for ω = (gx, gy, gz) rad/s over h s.
 
@@ -68,7 +68,7 @@ def sample_periods(s: Sensors) -> np.ndarray:
     return np.ascontiguousarray(s.dt)
 
 
-@numba.njit(cache=True)
+@njit()
 def _intervals_match(t, fs, rtol):  # pragma: no cover - compiled
     """All ``|(t[k] − t[k−1])·fs − 1| <= rtol`` (no temporaries)."""
     for k in range(1, t.shape[0]):

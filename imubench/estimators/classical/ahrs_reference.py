@@ -22,6 +22,7 @@ class AhrsComplementary(Estimator):
     tags = EstimatorTags(family="classical")
     param_help = {"gain": "weight of the gyro-propagated angles per sample, in [0, 1] (ahrs default 0.9)"}
     tuning = "ahrs defaults (gain = 0.9)"
+    packages = ("ahrs",)
     #: checks this estimator is known to fail, with the reason (see imubench.estimators.checks)
     expected_failed_checks = {
         "check_rotation_tracked": "adds body rates to Euler angles; wrong for rotations away from level",

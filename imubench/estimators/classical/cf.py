@@ -20,15 +20,15 @@ from __future__ import annotations
 
 import math
 
-import numba
 
+from ...core.jit import njit
 from ..base import EstimatorTags, register_estimator
 from ._common import CompiledFilter, exp_half_step
 
 __all__ = ["ComplementaryFilter", "ComplementaryFilter9D", "cf_kernel"]
 
 
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def cf_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
     """Batched CF (see ``_common``); ``params[p] = (tau s, tau_mag s)``; 9D when ``mag``
     has N rows."""

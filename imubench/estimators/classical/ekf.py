@@ -31,9 +31,9 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping, Sequence
 
-import numba
 import numpy as np
 
+from ...core.jit import njit
 from ...core.trial import Sensors
 from ..base import EstimatorTags, register_estimator
 from ._common import CompiledFilter, exp_half_step, initial_attitude, sample_periods
@@ -145,7 +145,7 @@ def ekf_filterpy(gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray | None, dt: n
 
 
 # -- the numba twin ---------------------------------------------------------------------------
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def _update(x, P, zv, dy, dz, r, H, PHT, S, SI, K, IKH, T, hv):  # pragma: no cover - compiled
     """One filterpy-style EKF update with the measurement ``q* ⊗ (0, 0, dy, dz) ⊗ q``."""
     w, qx, qy, qz = x[0], x[1], x[2], x[3]
@@ -225,7 +225,7 @@ def _update(x, P, zv, dy, dz, r, H, PHT, S, SI, K, IKH, T, hv):  # pragma: no co
         x[i] /= n
 
 
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def _heading_update(x, P, mx, my, mz, rm, PH, K1, IKH, T):  # pragma: no cover - compiled
     """The scalar heading update (filterpy's equations with the 1 × 7 tilt-decoupled H)."""
     w, qx, qy, qz = x[0], x[1], x[2], x[3]
@@ -278,7 +278,7 @@ def _heading_update(x, P, mx, my, mz, rm, PH, K1, IKH, T):  # pragma: no cover -
         x[i] /= n
 
 
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def ekf_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
     """Batched EKF twin (see ``_common``); ``params[p] = (gyr_noise rad/s/√Hz, bias_noise
     rad/s/√s, acc_noise m/s², mag_noise µT, bias_sigma0 rad/s)``; 9D when ``mag`` has N rows."""

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import math
 
-import numba
 
+from ...core.jit import njit
 from ..base import EstimatorTags, register_estimator
 from ._common import CompiledFilter, as_bool
 
@@ -34,7 +34,7 @@ GRADIENT_EPS = 1e-12
 C45 = math.sqrt(0.5)
 
 
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def madgwick_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
     """Batched Madgwick (see ``_common``); ``params[p] = (beta rad/s, mag_ref_scale)``;
     9D when ``mag`` has N rows, 6D when it has none.

@@ -16,15 +16,15 @@ from __future__ import annotations
 
 import math
 
-import numba
 
+from ...core.jit import njit
 from ..base import EstimatorTags, register_estimator
 from ._common import CompiledFilter
 
 __all__ = ["Mahony", "Mahony9D", "mahony_kernel"]
 
 
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def mahony_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
     """Batched Mahony (see ``_common``); ``params[p] = (Kp 1/s, Ki 1/s²)``; 9D when
     ``mag`` has N rows. The integral state starts at zero in every trial."""

@@ -30,6 +30,7 @@ _HELP9 = {
 
 class _VQFBase(Estimator):
     tuning = "VQF's defaults (τ_acc = 3 s, τ_mag = 9 s)"
+    packages = ("vqf",)
     offline = False
 
     def vqf_params(self) -> dict[str, Any]:

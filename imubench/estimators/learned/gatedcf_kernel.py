@@ -7,18 +7,19 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from ...core.jit import njit
 
 __all__ = ["gatedcf_run"]
 
 
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def _sigmoid(x):  # pragma: no cover - compiled
     return 1.0 / (1.0 + math.exp(-x))
 
 
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def _qmul(a, b, out):  # pragma: no cover - compiled
     out[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3]
     out[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2]
@@ -26,7 +27,7 @@ def _qmul(a, b, out):  # pragma: no cover - compiled
     out[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]
 
 
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def _exp_rotvec(rx, ry, rz, out):  # pragma: no cover - compiled
     a2 = rx * rx + ry * ry + rz * rz
     a = math.sqrt(a2)
@@ -37,7 +38,7 @@ def _exp_rotvec(rx, ry, rz, out):  # pragma: no cover - compiled
     out[3] = k * rz
 
 
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def _rotate(q, v, out):  # pragma: no cover - compiled
     w, x, y, z = q[0], q[1], q[2], q[3]
     tx = 2.0 * (y * v[2] - z * v[1])
@@ -48,7 +49,7 @@ def _rotate(q, v, out):  # pragma: no cover - compiled
     out[2] = v[2] + w * tz + (x * ty - y * tx)
 
 
-@numba.njit(cache=True, fastmath=False)
+@njit(fastmath=False)
 def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, cfg, acc_scale, dt_scale,
                 q, a_lp, h, bias, g_lp, s_lp, t_rest, t_mem):  # pragma: no cover - compiled
     """Run the filter over (N, 3) acc m/s², gyr rad/s, dt (N,) s from state

@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from ...core import quat as Q
+from ...core.codehash import file_sha256
 from ...core.trial import Sensors
 from ..base import Estimator, EstimatorTags
 from .checkpoint import CheckpointError, load_checkpoint
@@ -64,6 +65,7 @@ class _LearnedBase(Estimator):
 
     arch: ClassVar[str] = ""
     tuning = "trained with `imubench train` (see the checkpoint's metadata and docs/learned.md)"
+    packages = ("torch",)
 
     def _weights_path(self) -> Path:
         w = getattr(self, "weights", SHIPPED)
@@ -87,6 +89,10 @@ class _LearnedBase(Estimator):
 
     def _on_load(self, meta: dict[str, Any]) -> None:
         pass
+
+    def cache_token(self) -> str:
+        """sha256 of the checkpoint file (the result cache's key: retrained weights, other results)."""
+        return file_sha256(self._weights_path())
 
     @classmethod
     def from_network(cls, net: torch.nn.Module, metadata: dict[str, Any] | None = None, **params: Any) -> "_LearnedBase":
@@ -301,6 +307,7 @@ class RIANNEstimator(Estimator):
     tags = EstimatorTags(family="learned", causal=True, lookahead_samples=0, trainable=False, estimates_heading=False)
     param_help = {"onnx_path": "RIANN ONNX file; default: riann.onnx inside the installed riann package"}
     tuning = "pretrained weights of the riann package (0.2.0), no parameters"
+    packages = ("riann", "onnxruntime")
     SEEN: ClassVar[TrialKeySet] = TrialKeySet({"broad/*"})
 
     def __init__(self, onnx_path: str | None = None):
@@ -311,6 +318,10 @@ class RIANNEstimator(Estimator):
             return Path(self.onnx_path)
         import riann  # riann 0.2.0's RIANN() cannot find its own file outside its source tree
         return Path(riann.__file__).resolve().parent / "riann.onnx"
+
+    def cache_token(self) -> str:
+        """sha256 of the ONNX file (the result cache's key)."""
+        return file_sha256(self.model_path())
 
     def _session(self):
         sess = self.__dict__.get("_sess")
