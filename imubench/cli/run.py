@@ -67,7 +67,8 @@ def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, exe
         df = run(estimators or [], datasets or [], trials=trials, data_root=data_root, params=params,
                  executor=executor, jobs=jobs, scheduler=scheduler, cache=not no_cache,
                  save_estimates=save_estimates, timeout=timeout, out=out, resume=resume,
-                 command=command_line(click.get_current_context()), progress=on_progress, log=log)
+                 command=command_line(click.get_current_context()), progress=on_progress, log=log,
+                 notice=lambda msg: err_console.print(f"[yellow]note:[/] {msg}", highlight=False, soft_wrap=True))
     finally:
         progress.stop()
         if log_fh:

@@ -9,7 +9,8 @@ import hashlib
 import json
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+import warnings
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Callable
 
@@ -18,14 +19,15 @@ import pandas as pd
 from ..core.errors import UsageError
 from ..datasets.base import get_dataset
 from ..estimators.base import estimator_class
-from .execute import cached_row, failed_row
+from .execute import CACHE_WRITE_ERROR, cached_row, failed_row
 from .executors import EXECUTORS, default_jobs, execute
 from .plan import EstimatorSpec, Job, parse_estimator_list, plan_jobs
 from .provenance import environment
-from .rundir import ESTIMATES, estimate_path, order_columns, read_manifest, write_jobs, write_manifest, write_metrics
+from .rundir import (ESTIMATES, MANIFEST, Manifest, ManifestError, estimate_path, lock_run_dir, order_columns,
+                     read_manifest, write_jobs, write_manifest, write_metrics)
 from .store import ResultCache, default_cache_dir
 
-__all__ = ["RunConfig", "run", "run_config", "load_params_file"]
+__all__ = ["RunConfig", "run", "run_config", "load_params_file", "ResultsWriteError", "RunNotice"]
 
 @dataclass
 class RunConfig:
@@ -109,14 +111,31 @@ def _estimator_info(specs: list[EstimatorSpec]) -> dict[str, Any]:
     return info
 
 
+class ResultsWriteError(UsageError):
+    """A file of the run directory could not be written (a full or read-only disk); the message
+    names the file and how to finish the run."""
+
+
+class RunNotice(UserWarning):
+    """A clean-up a run made on its way (also recorded in the manifest's ``notes``)."""
+
+
+def _warn(message: str) -> None:
+    warnings.warn(message, RunNotice, stacklevel=3)
+
+
 def run_config(config: RunConfig, out: str | Path | None = None, results_dir: str | Path = "results",
                command: list[str] | None = None, progress: Callable[[int, int, int], None] | None = None,
-               log: Callable[[dict], None] | None = None, resumed: list | None = None) -> pd.DataFrame:
+               log: Callable[[dict], None] | None = None, resumed: list | None = None,
+               notice: Callable[[str], None] | None = None) -> pd.DataFrame:
     """Run a :class:`RunConfig`; returns the metrics (one row per job), ``df.attrs["run_dir"]`` set.
 
-    ``progress(done, total, failed)`` is called as jobs finish; ``log(row)`` once per job.
+    ``progress(done, total, failed)`` is called as jobs finish; ``log(row)`` once per job;
+    ``notice(message)`` for each clean-up on the way (default: a :class:`RunNotice` warning).
     A job that fails (raises, NaN or non-unit output, timeout) is a row with ``status="failed"``
-    and the reason in ``error``; the run goes on.
+    and the reason in ``error``; the run goes on. The run directory is locked while the run
+    writes into it (:func:`~imubench.runner.rundir.lock_run_dir`); a file of it that cannot be
+    written raises :class:`ResultsWriteError` with the manifest marked ``failed``.
     """
     if config.executor not in EXECUTORS:
         raise UsageError(f"unknown executor '{config.executor}'; valid executors: {', '.join(EXECUTORS)}")
@@ -125,18 +144,33 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
     if not jobs:
         raise UsageError(f"no trials selected: datasets {config.datasets}, trials {config.trials!r}")
     run_dir = Path(out) if out else Path(results_dir) / _run_id(config)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    command = command if command is not None else sys.argv
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        lock = lock_run_dir(run_dir, command)
+    except OSError as exc:
+        raise ResultsWriteError(f"cannot write the run directory {run_dir}: {exc.strerror or exc}; nothing ran") \
+            from exc
+    try:
+        return _run_locked(config, jobs, run_dir, command, progress, log, resumed, notice or _warn, lock.note)
+    finally:
+        lock.release()
+
+
+def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list[str],
+                progress: Callable[[int, int, int], None] | None, log: Callable[[dict], None] | None,
+                resumed: list | None, notice: Callable[[str], None], lock_note: str) -> pd.DataFrame:
     # With --no-cache nothing is read from the shared cache, but finished jobs still land in a
     # run-local one, so an interrupted run can be resumed.
     cache_dir = (config.cache_dir or str(default_cache_dir())) if config.cache else str(run_dir / ".cache")
     specs = list(dict.fromkeys(j.estimator for j in jobs))
     fingerprints = _fingerprints(jobs)
-    manifest = {
+    manifest: Manifest = {
         "imubench_run": 1,
         "run_id": run_dir.name,
         "status": "running",
         "started": _dt.datetime.now().isoformat(timespec="seconds"),
-        "command": command if command is not None else sys.argv,
+        "command": command,
         "resumed": resumed or [],
         "config": asdict(config),
         "environment": environment(),
@@ -144,9 +178,34 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
         "trials": fingerprints,
         "seeds": {"synthetic": "per trial, see trial meta (imubench.datasets.synthetic.SEED + index)"},
         "n_jobs": len(jobs),
+        "notes": [],
     }
-    write_manifest(run_dir, manifest)
-    write_jobs(run_dir, (j.as_dict() for j in jobs))
+
+    def note(message: str) -> None:
+        manifest["notes"].append(message)
+        notice(message)
+
+    def save(write: Callable[..., None], *args: Any, ran: bool = True) -> None:
+        """Write one file of the run directory; on failure mark the manifest failed and raise."""
+        try:
+            write(*args)
+        except OSError as exc:
+            where = exc.filename or run_dir
+            msg = f"cannot write {where}: {exc.strerror or exc}"
+            manifest.update(status="failed", error=msg)
+            try:
+                write_manifest(run_dir, manifest)
+                marked = f"the run is marked failed in {run_dir / MANIFEST}"
+            except OSError as exc2:
+                marked = f"the manifest could not be marked failed either ({exc2.strerror or exc2})"
+            then = (f"; free space or make it writable, then finish it with `imubench run --resume {run_dir}`"
+                    if ran else "; nothing ran")
+            raise ResultsWriteError(f"{msg}; {marked}{then}") from exc
+
+    if lock_note:
+        note(lock_note)
+    save(write_manifest, run_dir, manifest, ran=False)
+    save(write_jobs, run_dir, (j.as_dict() for j in jobs), ran=False)
 
     t0 = time.perf_counter()
     rows: dict[str, dict] = {}
@@ -161,14 +220,24 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
             rows[job.job_id] = hit
         else:
             pending.append(job)
+    if cache is not None and cache.problems:
+        n = len(cache.problems)
+        note(f"{n} corrupt cache {'entry' if n == 1 else 'entries'} ignored and recomputed: {cache.problems[0]}"
+             + (f" (and {n - 1} more)" if n > 1 else ""))
     groups: dict[str, list[Job]] = {}
     for job in pending:
         groups.setdefault(job.trial.key, []).append(job)
     context = {"cache_dir": cache_dir, "fingerprints": fingerprints,
                "estimates_dir": str(run_dir / ESTIMATES) if config.save_estimates else None}
+    uncached: list[str] = []
 
     def report(new_rows):
         for r in new_rows:
+            problem = r.pop(CACHE_WRITE_ERROR, None)
+            if problem:
+                if not uncached:
+                    note(f"the result cache cannot be written ({problem}): results are not cached, the run goes on")
+                uncached.append(r["job_id"])
             rows[r["job_id"]] = r
             if log:
                 log(r)
@@ -182,20 +251,44 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
             report(group_rows)
     except KeyboardInterrupt:
         manifest.update(status="interrupted", jobs_done=len(rows))
-        write_manifest(run_dir, manifest)
+        try:
+            write_manifest(run_dir, manifest)
+        except OSError:  # the interruption is what the user needs to hear about
+            pass
         raise
     for job in jobs:  # a worker that died takes its jobs with it: never lose a row silently
         if job.job_id not in rows:
             rows[job.job_id] = failed_row(job, "no result returned by the executor (worker lost)")
+    if uncached:
+        manifest["notes"].append(f"{len(uncached)} computed results could not be written to the cache")
     df = pd.DataFrame([rows[j.job_id] for j in jobs])
     df = order_columns(df)
-    write_metrics(run_dir, df)
+    save(write_metrics, run_dir, df)
     manifest.update(status="complete", finished=_dt.datetime.now().isoformat(timespec="seconds"),
                     wall_s=round(time.perf_counter() - t0, 3), jobs_failed=int((df["status"] == "failed").sum()),
                     jobs_cached=int(df["cached"].sum()))
-    write_manifest(run_dir, manifest)
+    save(write_manifest, run_dir, manifest)
     df.attrs["run_dir"] = str(run_dir)
     return df
+
+
+def _config_from_manifest(resume: str | Path, manifest: Manifest) -> RunConfig:
+    """The :class:`RunConfig` a manifest recorded; :class:`ManifestError` naming the file if it holds none."""
+    path = Path(resume) / MANIFEST
+    cfg = manifest.get("config")
+    names = {f.name for f in fields(RunConfig)}
+    if not isinstance(cfg, dict):
+        raise ManifestError(f"{path}: the manifest has no run configuration ('config'): cannot resume")
+    unknown, missing = sorted(set(cfg) - names), [k for k in ("estimators", "datasets") if k not in cfg]
+    if unknown or missing:
+        raise ManifestError(f"{path}: the run configuration has "
+                            + "; ".join(([f"unknown key(s) {', '.join(map(repr, unknown))}"] if unknown else [])
+                                        + ([f"no {' or '.join(missing)}"] if missing else []))
+                            + f" (written by another imubench version?); known: {', '.join(sorted(names))}")
+    for key in ("estimators", "datasets"):
+        if not isinstance(cfg[key], list) or not all(isinstance(v, str) for v in cfg[key]):
+            raise ManifestError(f"{path}: the run configuration's {key!r} is not a list of names: {cfg[key]!r}")
+    return RunConfig(**cfg)
 
 
 def run(estimators: list[str] | str, datasets: list[str] | str, trials: str | None = None,
@@ -215,7 +308,7 @@ def run(estimators: list[str] | str, datasets: list[str] | str, trials: str | No
     """
     if resume is not None:
         manifest = read_manifest(resume)
-        config = RunConfig(**manifest["config"])
+        config = _config_from_manifest(resume, manifest)
         resumed_with = kwargs.pop("command", None) or sys.argv
         return run_config(config, out=resume, command=manifest.get("command"),
                           resumed=list(manifest.get("resumed", [])) + [resumed_with], **kwargs)

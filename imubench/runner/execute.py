@@ -26,11 +26,15 @@ from ..datasets.base import dataset_class, get_dataset
 from ..estimators.base import Estimator, get_estimator
 from .plan import Job, TrialRef
 from .provenance import code_version
+from .rundir import COLUMNS, STATUS_OK
 from .store import ResultCache
 
-__all__ = ["run_jobs", "load_trial", "JobTimeout", "failed_row", "cached_row"]
+__all__ = ["run_jobs", "load_trial", "JobTimeout", "failed_row", "cached_row", "cached_result_problem",
+           "CACHE_WRITE_ERROR"]
 
 UNIT_TOL = 1e-6
+#: a row's field (never a column) saying its result could not be written to the cache, and why
+CACHE_WRITE_ERROR = "_cache_write_error"
 _TRIALS: OrderedDict[tuple, Trial] = OrderedDict()
 _MAX_TRIALS = 2
 
@@ -106,6 +110,26 @@ def cache_key(job: Job, est: Estimator, fingerprint: str) -> str:
     return ResultCache.key(job.estimator.name, job.estimator.param_dict, version, fingerprint)
 
 
+#: the types of a cached result's fields (the run-directory columns); the required ones
+_RESULT_FIELDS = {c.name: c.dtype for c in COLUMNS}
+_REQUIRED = ("status", "error", *METRICS, "n_eval", "duration_s")
+
+
+def cached_result_problem(result: dict[str, Any]) -> str | None:
+    """Why a cached result cannot be a row (not a success, a field missing or of the wrong type), or None."""
+    if result.get("status") != STATUS_OK or result.get("error"):
+        return f"status {result.get('status')!r}: only successful results are cached"
+    for name, dtype in _RESULT_FIELDS.items():
+        if name not in result and name not in _REQUIRED:
+            continue
+        v = result.get(name)
+        ok = (isinstance(v, (int, float)) and not isinstance(v, bool) if dtype is float
+              else isinstance(v, int) and not isinstance(v, bool) if dtype is int else isinstance(v, dtype))
+        if not ok:
+            return f"field {name!r} is {'missing' if name not in result else type(v).__name__}, expected {dtype.__name__}"
+    return None
+
+
 def cached_row(job: Job, cache: ResultCache, fingerprint: str) -> dict[str, Any] | None:
     """The job's row from the cache, or None (checked by the planner, so no worker is needed)."""
     est = get_estimator(job.estimator.name, **job.estimator.param_dict)
@@ -113,7 +137,7 @@ def cached_row(job: Job, cache: ResultCache, fingerprint: str) -> dict[str, Any]
         key = cache_key(job, est, fingerprint)
     except (OSError, ValueError):  # e.g. a missing checkpoint: the worker reports it as the job's failure
         return None
-    hit = cache.get(key)
+    hit = cache.get(key, check=cached_result_problem)
     if hit is None:
         return None
     return {**_base_row(job), **hit, "cached": True, "trial_fingerprint": fingerprint}
@@ -154,9 +178,12 @@ def _run_one(job: Job, trial: Trial, fingerprint: str, cache: ResultCache | None
             reason += " | " + traceback.format_exc(limit=3).strip().splitlines()[-2].strip()
         result.update({"status": "failed", "error": reason, "duration_s": time.perf_counter() - t0,
                        **{m: math.nan for m in METRICS}})
-    if cache is not None and result["status"] == "ok":
-        cache.put(cache_key(job, est, fingerprint), result)
-    return {**_base_row(job), **result, "cached": False}
+    row = {**_base_row(job), **result, "cached": False}
+    if cache is not None and result["status"] == STATUS_OK:
+        problem = cache.put(cache_key(job, est, fingerprint), result)
+        if problem:
+            row[CACHE_WRITE_ERROR] = problem  # the runner warns once and drops this field
+    return row
 
 
 def run_jobs(jobs: list[Job], context: dict[str, Any]) -> list[dict[str, Any]]:

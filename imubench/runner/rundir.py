@@ -7,6 +7,7 @@ reads it (``imubench report``, ``check``, ``plot``, ``sweep``, the HTML report).
   order; unknown extra columns follow);
 - ``manifest.json``: :class:`Manifest`, everything needed to reproduce the run;
 - ``jobs.jsonl``: the plan, one job per line;
+- ``.lock`` while a run writes into it (:func:`lock_run_dir`: who holds it);
 - ``estimates/<dataset>/<trial>/<job_id>.npz`` (``--save-estimates``): ``t`` (s), ``quat``
   (N, 4, sensor -> earth) and ``estimator`` (the column label);
 - after ``imubench sweep``: ``sweep.csv``, ``sweep.json`` and ``sweep.md``.
@@ -16,10 +17,11 @@ A CSV round trip turns booleans into text and empty cells into NaN; :func:`read_
 """
 from __future__ import annotations
 
+import datetime as _dt
 import json
 import math
 import os
-import tempfile
+import platform
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Literal, Mapping, TypedDict
@@ -27,18 +29,25 @@ from typing import Any, Iterable, Literal, Mapping, TypedDict
 import numpy as np
 import pandas as pd
 
+from ..core.errors import UsageError
 from ..core.metrics import METRICS
-from .store import atomic_write_text
+from .store import atomic_write_text, atomic_write_with
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: the lock falls back to the recorded PID alone
+    fcntl = None  # type: ignore[assignment]
 
 __all__ = ["METRICS_CSV", "METRICS_PARQUET", "MANIFEST", "JOBS", "ESTIMATES", "SWEEP_CSV", "SWEEP_JSON", "SWEEP_MD",
            "Column", "COLUMNS", "COLUMN_NAMES", "Manifest", "STATUS_OK", "STATUS_FAILED", "CellStatus",
-           "CELL_STATUSES", "estimate_path", "order_columns", "write_metrics", "read_metrics", "write_manifest",
+           "CELL_STATUSES", "ManifestError", "RunLockedError", "RunLock", "lock_run_dir", "estimate_path", "order_columns", "write_metrics", "read_metrics", "write_manifest",
            "read_manifest", "write_jobs", "read_run", "read_bool", "tag_list", "cell_status"]
 
 METRICS_CSV = "metrics.csv"
 METRICS_PARQUET = "metrics.parquet"
 MANIFEST = "manifest.json"
 JOBS = "jobs.jsonl"
+LOCK = ".lock"
 ESTIMATES = "estimates"
 SWEEP_CSV = "sweep.csv"
 SWEEP_JSON = "sweep.json"
@@ -95,7 +104,9 @@ COLUMN_NAMES: tuple[str, ...] = tuple(c.name for c in COLUMNS)
 
 
 class Manifest(TypedDict, total=False):
-    """``manifest.json``: what ran, with what, on what (``status``: running, interrupted, complete)."""
+    """``manifest.json``: what ran, with what, on what (``status``: running, interrupted, failed
+    — ``error`` says why —, complete); ``notes``: clean-ups made on the way (corrupt cache
+    entries ignored, cache writes that failed, a stale lock taken over)."""
 
     imubench_run: int
     run_id: str
@@ -114,6 +125,12 @@ class Manifest(TypedDict, total=False):
     jobs_failed: int
     jobs_cached: int
     wall_s: float
+    error: str
+    notes: list[str]
+
+
+class ManifestError(UsageError):
+    """``manifest.json`` cannot be read as an imubench manifest; the message names the file."""
 
 
 def estimate_path(run_dir: str | os.PathLike, dataset: str, trial: str, job_id: str) -> Path:
@@ -131,14 +148,7 @@ def write_metrics(run_dir: str | os.PathLike, df: pd.DataFrame) -> None:
     """Write ``metrics.csv`` and ``metrics.parquet`` atomically."""
     run_dir = Path(run_dir)
     atomic_write_text(run_dir / METRICS_CSV, df.to_csv(index=False))
-    fd, tmp = tempfile.mkstemp(dir=run_dir, prefix=".metrics.", suffix=".parquet.tmp")
-    os.close(fd)
-    try:
-        df.to_parquet(tmp, index=False)
-        os.replace(tmp, run_dir / METRICS_PARQUET)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    atomic_write_with(run_dir / METRICS_PARQUET, lambda tmp: df.to_parquet(tmp, index=False))
 
 
 def read_metrics(run_dir: str | os.PathLike) -> pd.DataFrame:
@@ -156,13 +166,43 @@ def write_manifest(run_dir: str | os.PathLike, manifest: Manifest) -> None:
     atomic_write_text(Path(run_dir) / MANIFEST, json.dumps(manifest, indent=2, default=str))
 
 
+#: the type of each manifest key (``Manifest``'s annotations, as JSON gives them back)
+_MANIFEST_TYPES: dict[str, type | tuple[type, ...]] = {
+    "imubench_run": int, "run_id": str, "status": str, "started": str, "finished": str, "command": list,
+    "resumed": list, "config": dict, "environment": dict, "estimators": dict, "trials": dict, "seeds": dict,
+    "n_jobs": int, "jobs_done": int, "jobs_failed": int, "jobs_cached": int, "wall_s": (int, float), "error": str,
+    "notes": list,
+}
+assert set(_MANIFEST_TYPES) == set(Manifest.__annotations__)
+
+
 def read_manifest(run_dir: str | os.PathLike) -> Manifest:
-    """``manifest.json`` of a run directory."""
+    """``manifest.json`` of a run directory; :class:`ManifestError` when it is not one (truncated,
+    not JSON, not an object, an unknown key or a value of the wrong type)."""
     path = Path(run_dir) / MANIFEST
     if not path.is_file():
         raise FileNotFoundError(f"{path}: missing manifest: not an imubench run directory")
-    with open(path) as fh:
-        return json.load(fh)
+    try:
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except OSError as exc:
+        raise ManifestError(f"{path}: cannot read the manifest: {exc.strerror or exc}") from exc
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise ManifestError(f"{path}: not a valid manifest (truncated or not JSON: {exc})") from exc
+    if not isinstance(data, dict):
+        raise ManifestError(f"{path}: not a valid manifest (a JSON {type(data).__name__}, expected an object)")
+    unknown = sorted(set(data) - set(_MANIFEST_TYPES))
+    if unknown:
+        raise ManifestError(f"{path}: unknown manifest key(s) {', '.join(map(repr, unknown))} "
+                            f"(written by another imubench version?); known: {', '.join(_MANIFEST_TYPES)}")
+    for key, value in data.items():
+        want = _MANIFEST_TYPES[key]
+        if not isinstance(value, want) or isinstance(value, bool):
+            names = "/".join(t.__name__ for t in (want if isinstance(want, tuple) else (want,)))
+            raise ManifestError(f"{path}: manifest key {key!r} is a {type(value).__name__}, expected {names}")
+    if data.get("imubench_run") != 1:
+        raise ManifestError(f"{path}: not an imubench run manifest (imubench_run is {data.get('imubench_run')!r}, "
+                            f"expected 1)")
+    return data  # type: ignore[return-value]
 
 
 def write_jobs(run_dir: str | os.PathLike, jobs: Iterable[Mapping[str, Any]]) -> None:
@@ -177,6 +217,110 @@ def read_run(run_dir: str | os.PathLike) -> tuple[pd.DataFrame, Manifest]:
         return df, read_manifest(run_dir)
     except FileNotFoundError:
         return df, {}
+
+
+class RunLockedError(UsageError):
+    """Another run is writing into this run directory (the message names it: PID, host, command)."""
+
+
+def _proc_start(pid: int) -> str | None:
+    """Start time of process ``pid`` (clock ticks since boot, /proc), None where unknown."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None
+
+
+def _alive(info: Mapping[str, Any]) -> bool:
+    """Whether the process that wrote lock ``info`` still runs (on this host; elsewhere: assumed)."""
+    if info.get("host") != platform.node():
+        return True
+    pid = info.get("pid")
+    if not isinstance(pid, int) or pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass
+    start = _proc_start(pid)
+    return start is None or info.get("proc_start") in (None, start)  # a reused PID is another process
+
+
+def _lock_info(fd: int) -> dict[str, Any]:
+    try:
+        info = json.loads(os.pread(fd, 1 << 16, 0).decode("utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return info if isinstance(info, dict) else {}
+
+
+def _holder(info: Mapping[str, Any]) -> str:
+    if not info:
+        return "a run that has not written its details yet"
+    return (f"PID {info.get('pid')} on {info.get('host')}, started {info.get('started')}"
+            + (f" ({' '.join(map(str, info['command']))})" if isinstance(info.get("command"), list) else ""))
+
+
+@dataclass
+class RunLock:
+    """A held run-directory lock; ``note`` says whose stale lock it took over ("" if none)."""
+
+    path: Path
+    fd: int
+    note: str = ""
+
+    def release(self) -> None:
+        try:
+            os.unlink(self.path)
+        except FileNotFoundError:
+            pass
+        os.close(self.fd)
+
+
+def lock_run_dir(run_dir: str | os.PathLike, command: list[str] | None = None) -> RunLock:
+    """Lock a run directory for one run (``.lock``: an ``flock`` plus who holds it).
+
+    A directory another live run holds raises :class:`RunLockedError` naming it; the lock of a
+    process that is gone (``kill -9``, a lost machine) is taken over, with a note.
+    """
+    path = Path(run_dir) / LOCK
+    for _ in range(10):
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            locked: bool | None = None
+            if fcntl is not None:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    locked = True
+                except BlockingIOError:
+                    locked = False
+                except OSError:  # a file system without flock: the recorded PID decides
+                    locked = None
+            previous = _lock_info(fd)
+            if locked is False or (locked is None and previous and _alive(previous)):
+                raise RunLockedError(f"{run_dir} is in use by another imubench run: {_holder(previous)}; wait "
+                                     f"for it to finish or choose another --out (if that run is gone, delete {path})")
+            try:
+                same = os.stat(path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if not same:  # its holder released it between our open and our flock: start again
+                os.close(fd)
+                continue
+            note = f"took over the stale lock of {_holder(previous)}: that process is gone" if previous else ""
+            info = {"pid": os.getpid(), "host": platform.node(), "proc_start": _proc_start(os.getpid()),
+                    "started": _dt.datetime.now().isoformat(timespec="seconds"), "command": list(command or [])}
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, json.dumps(info).encode(), 0)
+            os.fsync(fd)
+            return RunLock(path, fd, note)
+        except BaseException:
+            os.close(fd)
+            raise
+    raise RunLockedError(f"{run_dir}: could not take the run lock {path} (other runs keep taking it)")
 
 
 def read_bool(v: Any) -> bool:

@@ -1,7 +1,14 @@
 """The results store: atomic writes and the content-addressed result cache.
 
 Every file of a run directory (its layout: :mod:`imubench.runner.rundir`) and of the cache is
-written to a temporary name and renamed, so no half-written file is ever read as a result.
+written to a temporary name and renamed, so no half-written file is ever read as a result; files
+get the mode the umask allows (not ``mkstemp``'s 0600). A write that fails raises ``OSError``
+naming the file it was writing.
+
+A cache entry is ``{"imubench_cache": 1, "key": KEY, "sha256": CHECKSUM, "result": {...}}``, the
+checksum over the key and the result; an entry that does not verify is ignored (recomputed) and
+recorded in :attr:`ResultCache.problems`. Only successful results are stored: a failure is
+retried by the next run.
 """
 from __future__ import annotations
 
@@ -10,11 +17,13 @@ import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
-__all__ = ["ResultCache", "atomic_write_bytes", "atomic_write_text", "default_cache_dir"]
+__all__ = ["ResultCache", "atomic_write_bytes", "atomic_write_text", "atomic_write_with", "default_cache_dir",
+           "file_mode"]
 
 CACHE_ENV = "IMUBENCH_CACHE"
+ENTRY_FORMAT = 1
 
 
 def default_cache_dir() -> Path:
@@ -23,21 +32,47 @@ def default_cache_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "imubench" / "results"
 
 
+def file_mode() -> int:
+    """0o666 minus this process's umask: the mode ``open()`` would give a new file."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return 0o666 & ~int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def atomic_write_with(path: Path, write: Callable[[str], None]) -> None:
+    """Call ``write(tmp)`` on a temporary file next to ``path`` (mode from the umask), then rename
+    it to ``path``. Any ``OSError`` is raised again naming ``path``; no temporary file is left."""
+    path = Path(path)
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        os.fchmod(fd, file_mode())
+        os.close(fd)
+        write(tmp)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
+    finally:
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to a temporary file next to ``path``, fsync it, rename it to ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write_with(path, write)
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -45,11 +80,19 @@ def atomic_write_text(path: Path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 
 
+def _checksum(key: str, result: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps([key, result], sort_keys=True, default=float).encode()).hexdigest()
+
+
 class ResultCache:
-    """Per-job metrics keyed by (estimator, parameters, code version, trial data hash)."""
+    """Per-job metrics keyed by (estimator, parameters, code version, trial data hash).
+
+    ``problems``: ``"path: reason"`` for every entry :meth:`get` ignored because it did not verify.
+    """
 
     def __init__(self, root: str | os.PathLike):
         self.root = Path(root)
+        self.problems: list[str] = []
 
     @staticmethod
     def key(estimator: str, params: dict[str, Any], code_version: str, trial_fingerprint: str) -> str:
@@ -59,13 +102,44 @@ class ResultCache:
     def _path(self, key: str) -> Path:
         return self.root / key[:2] / f"{key}.json"
 
-    def get(self, key: str) -> dict[str, Any] | None:
-        path = self._path(key)
+    def _read(self, key: str) -> tuple[dict[str, Any] | None, str]:
+        """The verified result stored under ``key``, or None and why not ("" when absent)."""
         try:
-            with open(path) as fh:
-                return json.load(fh)
-        except (FileNotFoundError, json.JSONDecodeError):
-            return None
+            raw = self._path(key).read_bytes()
+        except FileNotFoundError:
+            return None, ""
+        except OSError as exc:  # a directory in its place, no permission, an I/O error
+            return None, f"unreadable ({exc.strerror or exc})"
+        try:
+            entry = json.loads(raw.decode("utf-8"))
+        except (UnicodeDecodeError, ValueError) as exc:
+            return None, f"not JSON ({type(exc).__name__})"
+        if not isinstance(entry, dict) or entry.get("imubench_cache") != ENTRY_FORMAT:
+            return None, f"not an imubench cache entry (format {ENTRY_FORMAT})"
+        result = entry.get("result")
+        if entry.get("key") != key:
+            return None, "holds the entry of another key"
+        if not isinstance(result, dict) or entry.get("sha256") != _checksum(key, result):
+            return None, "checksum mismatch (edited or damaged)"
+        return result, ""
 
-    def put(self, key: str, result: dict[str, Any]) -> None:
-        atomic_write_text(self._path(key), json.dumps(result, default=float))
+    def get(self, key: str, check: Callable[[dict[str, Any]], str | None] | None = None) -> dict[str, Any] | None:
+        """The result stored under ``key``, or None. An entry that does not verify, or that
+        ``check(result)`` rejects (returns a reason), is recorded in :attr:`problems`."""
+        result, problem = self._read(key)
+        if result is not None and check is not None:
+            problem = check(result) or ""
+        if problem:
+            self.problems.append(f"{self._path(key)}: {problem}")
+            return None
+        return result
+
+    def put(self, key: str, result: dict[str, Any]) -> str | None:
+        """Store ``result`` under ``key``; returns None, or the reason it could not be written
+        (a full or read-only disk never fails the job that computed the result)."""
+        entry = {"imubench_cache": ENTRY_FORMAT, "key": key, "sha256": _checksum(key, result), "result": result}
+        try:
+            atomic_write_text(self._path(key), json.dumps(entry, default=float))
+        except OSError as exc:
+            return str(exc)
+        return None
