@@ -260,7 +260,7 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
         if job.job_id not in rows:
             rows[job.job_id] = failed_row(job, "no result returned by the executor (worker lost)")
     if uncached:
-        manifest["notes"].append(f"{len(uncached)} computed results could not be written to the cache")
+        manifest["notes"].append(f"{len(uncached)} computed result(s) could not be written to the cache")
     df = pd.DataFrame([rows[j.job_id] for j in jobs])
     df = order_columns(df)
     save(write_metrics, run_dir, df)
