@@ -1,7 +1,8 @@
 """Helpers shared by the CLI commands: error handling and exit codes (documented in the README).
 
 Exit codes: 0 success; 1 a check failed (e.g. `datasets verify`, `check`); 2 bad usage
-(unknown estimator/dataset/metric name, bad option or input); 3 the run finished but some jobs
+(unknown estimator/dataset/metric name, bad option or input; a damaged manifest, a run directory
+another run holds, a results file that cannot be written); 3 the run finished but some jobs
 failed. A usage error is one message line; any other exception is a bug and shows its
 traceback; ``imubench --debug`` shows the traceback of usage errors too.
 """
