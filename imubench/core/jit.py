@@ -9,8 +9,9 @@ other directory. Where that directory cannot be written, kernels compile in ever
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numba
 

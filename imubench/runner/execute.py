@@ -126,7 +126,8 @@ def cached_result_problem(result: dict[str, Any]) -> str | None:
         ok = (isinstance(v, (int, float)) and not isinstance(v, bool) if dtype is float
               else isinstance(v, int) and not isinstance(v, bool) if dtype is int else isinstance(v, dtype))
         if not ok:
-            return f"field {name!r} is {'missing' if name not in result else type(v).__name__}, expected {dtype.__name__}"
+            got = "missing" if name not in result else type(v).__name__
+            return f"field {name!r} is {got}, expected {dtype.__name__}"
     return None
 
 

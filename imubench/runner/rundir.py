@@ -40,8 +40,8 @@ except ImportError:  # not POSIX: the lock falls back to the recorded PID alone
 
 __all__ = ["METRICS_CSV", "METRICS_PARQUET", "MANIFEST", "JOBS", "ESTIMATES", "SWEEP_CSV", "SWEEP_JSON", "SWEEP_MD",
            "Column", "COLUMNS", "COLUMN_NAMES", "Manifest", "STATUS_OK", "STATUS_FAILED", "CellStatus",
-           "CELL_STATUSES", "ManifestError", "RunLockedError", "RunLock", "lock_run_dir", "estimate_path", "order_columns", "write_metrics", "read_metrics", "write_manifest",
-           "read_manifest", "write_jobs", "read_run", "read_bool", "tag_list", "cell_status"]
+           "CELL_STATUSES", "ManifestError", "RunLockedError", "RunLock", "LOCK", "lock_run_dir", "estimate_path",
+           "order_columns", "write_metrics", "read_metrics", "write_manifest", "read_manifest", "write_jobs", "read_run", "read_bool", "tag_list", "cell_status"]
 
 METRICS_CSV = "metrics.csv"
 METRICS_PARQUET = "metrics.parquet"
@@ -199,9 +199,8 @@ def read_manifest(run_dir: str | os.PathLike) -> Manifest:
         if not isinstance(value, want) or isinstance(value, bool):
             names = "/".join(t.__name__ for t in (want if isinstance(want, tuple) else (want,)))
             raise ManifestError(f"{path}: manifest key {key!r} is a {type(value).__name__}, expected {names}")
-    if data.get("imubench_run") != 1:
-        raise ManifestError(f"{path}: not an imubench run manifest (imubench_run is {data.get('imubench_run')!r}, "
-                            f"expected 1)")
+    if data.get("imubench_run", 1) != 1:
+        raise ManifestError(f"{path}: manifest format {data['imubench_run']!r}, this imubench reads format 1")
     return data  # type: ignore[return-value]
 
 

@@ -16,8 +16,9 @@ import hashlib
 import json
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 __all__ = ["ResultCache", "atomic_write_bytes", "atomic_write_text", "atomic_write_with", "default_cache_dir",
            "file_mode"]

@@ -102,7 +102,7 @@ def test_several_corrupt_entries_are_reported_once(tmp_path, reference):
     ref_cache, ref, entries = reference
     cache = tmp_path / "cache"
     shutil.copytree(ref_cache, cache)
-    for path, how in zip(entries, ["binary garbage", "a list", "hand-edited value"]):
+    for path, how in zip(entries, ["binary garbage", "a list", "hand-edited value"], strict=True):
         corrupt(cache / path.relative_to(ref_cache), how, None)
     notes: list[str] = []
     with pytest.warns(imubench.runner.api.RunNotice, match="3 corrupt cache entries ignored"):
@@ -160,6 +160,7 @@ def test_a_cache_that_cannot_be_written_never_fails_a_job(tmp_path, monkeypatch,
     assert len(notes) == 1 and "No space left on device" in notes[0] and "not cached" in notes[0]
     assert "_cache_write_error" not in df.columns
     manifest = json.loads((tmp_path / "full" / "manifest.json").read_text())
-    assert manifest["status"] == "complete" and "3 computed result(s) could not be written to the cache" in manifest["notes"]
+    assert manifest["status"] == "complete"
+    assert "3 computed result(s) could not be written to the cache" in manifest["notes"]
     monkeypatch.setattr(store, "atomic_write_text", real)
     assert not run(tmp_path, "after", cache)["cached"].any()     # nothing was cached: recomputed
