@@ -164,3 +164,16 @@ def test_a_cache_that_cannot_be_written_never_fails_a_job(tmp_path, monkeypatch,
     assert "3 computed result(s) could not be written to the cache" in manifest["notes"]
     monkeypatch.setattr(store, "atomic_write_text", real)
     assert not run(tmp_path, "after", cache)["cached"].any()     # nothing was cached: recomputed
+
+
+def test_a_cache_that_cannot_be_written_fails_no_job_in_worker_processes(tmp_path, reference):
+    """The same in a process pool: the cache directory is a file, so no worker can write an entry."""
+    _, ref, _ = reference
+    blocked = tmp_path / "not-a-directory"
+    blocked.write_text("")
+    notes: list[str] = []
+    df = imubench.run(estimators="madgwick", datasets="synthetic", trials=TRIALS, executor="process", jobs=2,
+                      cache_dir=blocked, out=tmp_path / "pool", notice=notes.append)
+    assert (df["status"] == "ok").all() and not df["cached"].any()
+    np.testing.assert_array_equal(df[COLS].to_numpy(), ref[COLS].to_numpy())
+    assert len(notes) == 1 and "the result cache cannot be written" in notes[0] and str(blocked) in notes[0]
