@@ -107,7 +107,7 @@ class ResultCache:
         """The verified result stored under ``key``, or None and why not ("" when absent)."""
         try:
             raw = self._path(key).read_bytes()
-        except FileNotFoundError:
+        except (FileNotFoundError, NotADirectoryError):  # no entry (or no cache directory: put says so)
             return None, ""
         except OSError as exc:  # a directory in its place, no permission, an I/O error
             return None, f"unreadable ({exc.strerror or exc})"
