@@ -4,7 +4,7 @@ from __future__ import annotations
 import click
 from rich.table import Table
 
-from ..estimators.base import estimator_class, list_estimators
+from ..estimators.base import estimator_class, get_estimator, list_estimators
 from .common import console, user_errors
 
 
@@ -22,8 +22,12 @@ def estimators_cmd(verbose: bool) -> None:
         except Exception as exc:  # noqa: BLE001 - a broken plugin is shown, not fatal
             table.add_row(name, "[red]unavailable[/]", "", "", "", "", f"{type(exc).__name__}: {exc}")
             continue
-        t = cls.tags
         defaults = cls.param_defaults()
+        try:  # the default instance's tags: a learned model's shipped checkpoint sets its look-ahead
+            t = get_estimator(name).tags
+        except Exception as exc:  # noqa: BLE001 - e.g. shipped weights missing: shown, not fatal
+            table.add_row(name, "[red]unavailable[/]", "", "", "", "", f"{type(exc).__name__}: {exc}")
+            continue
         if verbose:
             params = "\n".join(f"{k}={v!r}: {cls.param_help.get(k, '')}" for k, v in defaults.items())
         else:

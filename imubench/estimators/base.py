@@ -6,7 +6,9 @@ arbitrary). As in scikit-learn, ``__init__`` only stores the parameters named in
 (``get_params`` reads them back, so every result records its configuration); the work happens
 in ``_estimate(sensors)``, which sees :class:`~imubench.core.trial.Sensors` and never the
 reference. Capabilities are declared as :class:`EstimatorTags`; runner and report branch on
-tags, never on class names.
+tags, never on class names. Tags belong to the instance (as scikit-learn's ``__sklearn_tags__``):
+``Cls.tags`` is the class's declaration, ``est.tags`` is ``est.get_tags()``, which an estimator
+overrides when what it loads changes them (a checkpoint's window sets a network's look-ahead).
 """
 from __future__ import annotations
 
@@ -53,16 +55,43 @@ class EstimatorTags:
         return asdict(self)
 
 
+class _TagsAttribute:
+    """The ``tags`` attribute: on the class, the declared defaults; on an instance, ``get_tags()``."""
+
+    def __init__(self, default: EstimatorTags):
+        self.default = default
+
+    def __get__(self, obj: Any, owner: type | None = None) -> EstimatorTags:
+        return self.default if obj is None else obj.get_tags()
+
+    def __set__(self, obj: Any, value: Any) -> None:
+        raise AttributeError(f"{type(obj).__name__}.tags is read-only on an instance: declare the class's "
+                             "tags, override get_tags() for tags that depend on the instance")
+
+
 class Estimator:
     """Base class of every estimator. Subclasses set ``name``, ``tags``, ``param_help`` and
     implement ``_estimate``; parameters are the keyword arguments of ``__init__``."""
 
     name: ClassVar[str] = ""
-    tags: ClassVar[EstimatorTags] = EstimatorTags()
+    #: the class's declared tags (``Cls.tags``); ``est.tags`` on an instance is ``est.get_tags()``
+    tags: ClassVar[EstimatorTags] = _TagsAttribute(EstimatorTags())  # type: ignore[assignment]
     #: one line per parameter: meaning and unit
     param_help: ClassVar[dict[str, str]] = {}
     #: how default parameters were chosen (shown in reports)
     tuning: ClassVar[str] = "library defaults"
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        declared = cls.__dict__.get("tags")
+        if isinstance(declared, EstimatorTags):
+            cls.tags = _TagsAttribute(declared)  # type: ignore[assignment]
+
+    # -- tags ---------------------------------------------------------------------------
+    def get_tags(self) -> EstimatorTags:
+        """This instance's tags: the class's declaration unless what the instance loads changes
+        them (override then; may load a checkpoint). Runner, checks and report read these."""
+        return type(self).tags
 
     # -- parameters -------------------------------------------------------------------
     @classmethod

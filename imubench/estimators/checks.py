@@ -361,8 +361,9 @@ def make_estimator(name: str) -> Estimator:
 
 
 def checks_for(name: str) -> list[Check]:
-    """The checks that apply to estimator ``name`` by its tags (imports it)."""
-    tags = estimator_class(name).tags
+    """The checks that apply to estimator ``name`` by the tags of the instance the checks run
+    on (imports it; a learned model loads its checkpoint)."""
+    tags = make_estimator(name).tags
     return [c for c in CHECKS if c.applies(tags)]
 
 
@@ -378,11 +379,12 @@ def run_check(name: str, check: str) -> CheckResult:
     """Run one check on one registered estimator; never raises for a failing check."""
     c = _BY_NAME[check]
     cls = estimator_class(name)
-    if not c.applies(cls.tags):
+    est = make_estimator(name)
+    if not c.applies(est.tags):  # the instance's tags: a checkpoint can change them
         return CheckResult(name, check, "skipped", f"applies to estimators with {c.needs}")
     reason = expected_failures(name, cls).get(check)
     try:
-        c.func(make_estimator(name))
+        c.func(est)
     except AssertionError as exc:
         return CheckResult(name, check, "xfailed" if reason else "failed", reason or str(exc))
     return CheckResult(name, check, "xpassed" if reason else "passed", reason or "")

@@ -99,8 +99,12 @@ def _estimator_info(specs: list[EstimatorSpec]) -> dict[str, Any]:
         cls = estimator_class(s.name)
         est = cls(**s.param_dict)
         token = getattr(est, "cache_token", None)
+        try:
+            tags = est.tags  # the instance's: a checkpoint's window sets the look-ahead
+        except Exception:  # noqa: BLE001 - an unloadable checkpoint fails its jobs, with the reason
+            tags = cls.tags
         info[s.label] = {"name": s.name, "class": f"{cls.__module__}.{cls.__qualname__}", "params": s.param_dict,
-                         "tags": cls.tags.as_dict(), "tuning": cls.tuning,
+                         "tags": tags.as_dict(), "tuning": cls.tuning,
                          "checkpoint": token() if callable(token) else None}
     return info
 

@@ -23,7 +23,7 @@ from ..core.fastmetrics import evaluate_fast
 from ..core.metrics import METRICS
 from ..core.trial import Trial
 from ..datasets.base import get_dataset
-from ..estimators.base import Estimator, get_estimator
+from ..estimators.base import Estimator, EstimatorTags, get_estimator
 from .plan import Job, TrialRef
 from .provenance import code_version
 from .store import ResultCache
@@ -114,20 +114,26 @@ def cached_row(job: Job, cache: ResultCache, fingerprint: str) -> dict[str, Any]
     return {**_base_row(job), **hit, "cached": True, "trial_fingerprint": fingerprint}
 
 
+def _tag_columns(tags: EstimatorTags) -> dict[str, Any]:
+    """The metrics row's columns that come from an estimator's tags."""
+    return {"family": tags.family, "uses_mag": tags.uses_mag, "estimates_heading": tags.estimates_heading,
+            "causal": tags.causal, "lookahead_samples": tags.lookahead_samples}
+
+
 def _run_one(job: Job, trial: Trial, fingerprint: str, cache: ResultCache | None,
              estimates_dir: Path | None) -> dict[str, Any]:
     est = get_estimator(job.estimator.name, **job.estimator.param_dict)
-    tags = est.tags
     seen = getattr(est, "seen_trials", None)
     result: dict[str, Any] = {
-        "family": tags.family, "uses_mag": tags.uses_mag, "estimates_heading": tags.estimates_heading,
-        "causal": tags.causal, "lookahead_samples": tags.lookahead_samples, "tuning": est.tuning,
+        **_tag_columns(type(est).tags), "tuning": est.tuning,
         "heading_valid": trial.heading_valid, "n_samples": trial.n, "fs": trial.fs,
-        "trial_tags": ",".join(trial.tags),
-        "seen_in_training": bool(callable(seen) and f"{trial.dataset}/{trial.name}" in seen()),
+        "trial_tags": ",".join(trial.tags), "seen_in_training": False,
     }
     t0 = time.perf_counter()
     try:
+        # the instance's tags, not the class's: a checkpoint's window sets the look-ahead (loads it)
+        result.update(_tag_columns(est.tags))
+        result["seen_in_training"] = bool(callable(seen) and f"{trial.dataset}/{trial.name}" in seen())
         with _time_limit(job.timeout_s):
             q = est.estimate(trial)
         duration = time.perf_counter() - t0

@@ -82,11 +82,7 @@ class _LearnedBase(Estimator):
             net, meta = load_checkpoint(key[0], expected_arch=self.arch)
             net.to(resolve_device(self.device))
             self.__dict__["_loaded"] = cached = (key, net, meta)
-            self._on_load(meta)
         return cached[1], cached[2]
-
-    def _on_load(self, meta: dict[str, Any]) -> None:
-        pass
 
     @classmethod
     def from_network(cls, net: torch.nn.Module, metadata: dict[str, Any] | None = None, **params: Any) -> "_LearnedBase":
@@ -96,7 +92,6 @@ class _LearnedBase(Estimator):
         # a network given in memory answers for itself, whatever `weights` says
         est._weights_path = lambda: Path(str(est.weights))  # type: ignore[method-assign]
         net.to(resolve_device(est.device))
-        est._on_load(dict(metadata or {}))
         return est
 
     @property
@@ -146,11 +141,10 @@ class _WindowEstimator(_LearnedBase):
         self.device = device
         self.batch_size = batch_size
 
-    def _on_load(self, meta: dict[str, Any]) -> None:
-        window = int(meta.get("config", {}).get("window", 100))
-        look = window_split(window)[1]
-        if look != self.tags.lookahead_samples:
-            self.tags = dataclasses.replace(type(self).tags, lookahead_samples=look)
+    def get_tags(self) -> EstimatorTags:
+        """The class's tags with the look-ahead of the loaded network's window (loads the checkpoint)."""
+        window = int(self._load()[0].window)
+        return dataclasses.replace(type(self).tags, lookahead_samples=window_split(window)[1])
 
     @torch.no_grad()
     def _estimate(self, s: Sensors) -> np.ndarray:
