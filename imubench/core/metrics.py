@@ -21,7 +21,8 @@ import numpy as np
 from . import quat as Q
 from .trial import Trial
 
-__all__ = ["Metric", "METRICS", "error_angles", "evaluate", "rmse_deg", "heading_offset", "checked_estimate"]
+__all__ = ["Metric", "METRICS", "error_angles", "evaluate", "rmse_deg", "heading_offset", "checked_estimate",
+           "not_applicable"]
 
 
 @dataclass(frozen=True)
@@ -96,6 +97,20 @@ def checked_estimate(trial: Trial, q_est: np.ndarray) -> np.ndarray:
         raise ValueError(f"{trial.key}: estimate has {int(bad.sum())} non-finite rows (first at sample "
                          f"{int(np.argmax(bad))}); a failed estimate is never scored")
     return q_est
+
+
+def not_applicable(trial: Trial, estimates_heading: bool | None = None) -> dict[str, str]:
+    """{metric: reason} for the metrics of :data:`METRICS` that mean nothing here: those that
+    need heading when the trial's reference has none (``trial.heading_valid`` False) or the
+    estimator does not observe it (``estimates_heading`` False: 6D filters, yaw-free networks;
+    None: not known, only the trial decides). The tables print these cells as n/a."""
+    if not trial.heading_valid:
+        why = f"trial {trial.key}: the reference has no meaningful heading"
+    elif estimates_heading is False:
+        why = "the estimator does not observe heading (6D or yaw-free): its heading is arbitrary"
+    else:
+        return {}
+    return {m.name: why for m in METRICS.values() if m.needs_heading}
 
 
 def evaluate(trial: Trial, q_est: np.ndarray) -> dict[str, float]:
