@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import fnmatch
 import hashlib
-import inspect
 import os
 from pathlib import Path
 from typing import Callable, ClassVar
@@ -22,12 +21,14 @@ from ..core.names import UnknownNameError, canonical_name
 from ..core.registry import Registry
 
 __all__ = [
-    "DatasetAdapter", "DataNotFoundError", "DatasetFormatError", "register_dataset", "get_dataset", "list_datasets",
+    "DatasetAdapter", "DataNotFoundError", "DatasetFormatError", "FINGERPRINT_SCHEME", "register_dataset", "get_dataset", "list_datasets",
     "load_dataset", "resolve_data_root", "parse_dataset_spec", "select_trials",
 ]
 
 ENTRY_POINT_GROUP = "imubench.datasets"
 DATA_ENV = "IMUBENCH_DATA"
+#: version of what a trial fingerprint hashes (2: data only, no adapter source); baselines record it
+FINGERPRINT_SCHEME = 2
 
 
 class DataNotFoundError(FileNotFoundError):
@@ -84,12 +85,15 @@ class DatasetAdapter:
         return []
 
     def fingerprint(self, name: str) -> str:
-        """Content hash of a trial for the result cache: the adapter's source and the trial's
-        files when :meth:`trial_files` names them, else the loaded trial's arrays."""
+        """Content hash of a trial's data (result cache, manifest, baselines): the dataset's name
+        and the names and bytes of the files :meth:`trial_files` names, else the loaded trial's
+        arrays. No code: the adapter's source belongs to the code version
+        (:func:`imubench.runner.provenance.code_version`), so a changed fingerprint means
+        changed data."""
         files = self.trial_files(name)
         if not files:
             return self.load_trial(name).fingerprint()
-        h = hashlib.sha256(inspect.getsource(type(self)).encode())
+        h = hashlib.sha256(f"{FINGERPRINT_SCHEME}|{self.name}".encode())
         for path in files:
             h.update(str(Path(path).name).encode())
             with open(path, "rb") as fh:

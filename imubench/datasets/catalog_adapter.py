@@ -7,23 +7,16 @@ from __future__ import annotations
 
 import fnmatch
 import hashlib
-import inspect
 import os
 import re
-import sys
 from functools import cached_property
 from pathlib import Path
 from typing import Any, Iterable
 
-from . import align, cleanup, readers
 from .base import DataNotFoundError, DatasetAdapter
 from .config import dataset_entry
 
 __all__ = ["CatalogAdapter", "leading_number"]
-
-#: The machinery every catalogue adapter reads its trials with: part of each trial's fingerprint.
-SHARED_MODULES = (readers, cleanup, align)
-
 
 def leading_number(name: str) -> int | None:
     """``"02_undisturbed_slow_rotation_B"`` -> 2; None without a leading number."""
@@ -98,12 +91,9 @@ class CatalogAdapter(DatasetAdapter):
         return [Path(p) for p in (files if isinstance(files, (list, tuple)) else [files])]
 
     def fingerprint(self, name: str) -> str:
-        """Files' content + code (this module, :data:`SHARED_MODULES` and the adapter's) + options."""
+        """The files' content (:meth:`DatasetAdapter.fingerprint`) and the adapter's options,
+        which change what is read from them; no code."""
         h = hashlib.sha256(super().fingerprint(name).encode())
-        h.update(inspect.getsource(sys.modules[__name__]).encode())
-        for module in SHARED_MODULES:
-            h.update(inspect.getsource(module).encode())
-        h.update(inspect.getsource(sys.modules[type(self).__module__]).encode())
         h.update(repr(sorted(self.options.items())).encode())
         return h.hexdigest()
 

@@ -12,6 +12,7 @@ magnetic disturbance episode (an extra earth-frame field over an interval).
 """
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,7 +20,7 @@ import numpy as np
 from ..core import quat as Q
 from ..core.constants import NOMINAL_GRAVITY
 from ..core.trial import Trial
-from .base import DatasetAdapter, register_dataset
+from .base import FINGERPRINT_SCHEME, DatasetAdapter, register_dataset
 
 #: Earth's magnetic field in ENU (µT): north component and a downward dip (mid-latitudes).
 EARTH_FIELD_ENU = np.array([0.0, 20.0, -44.0])
@@ -175,16 +176,12 @@ class SyntheticDataset(DatasetAdapter):
         raise UnknownNameError("synthetic trial", name, self.trial_names())
 
     def fingerprint(self, name: str) -> str:
-        """Hash of the generator's source and the trial's spec and seed (no generation needed)."""
-        import hashlib
-        import inspect
-        import sys
-
+        """Hash of the trial's definition, its spec and seed (no generation needed). The
+        generator is code: its source belongs to the code version, not to this fingerprint."""
         spec = next((s for s in SPECS if s.name == name), None)
         if spec is None:
             return self.load_trial(name).fingerprint()
-        src = inspect.getsource(sys.modules[__name__])
-        return hashlib.sha256(f"{src}|{spec!r}|{SEED + SPECS.index(spec)}".encode()).hexdigest()
+        return hashlib.sha256(f"{FINGERPRINT_SCHEME}|{spec!r}|{SEED + SPECS.index(spec)}".encode()).hexdigest()
 
     def splits(self) -> dict[str, list[str]]:
         names = self.trial_names()

@@ -26,6 +26,7 @@ import pandas as pd
 
 from ..core.errors import UsageError
 from ..core.metrics import METRICS
+from ..datasets.base import FINGERPRINT_SCHEME
 from ..runner.rundir import cell_status
 from ..runner.store import atomic_write_text
 from ._text import emit_table
@@ -91,6 +92,7 @@ def make_baseline(df: pd.DataFrame, manifest: dict | None = None, metrics: list[
                    "git_commit": env.get("git_commit"), "imubench": env.get("imubench")},
         "tolerance": {"relative": tolerance, "absolute_deg": abs_tolerance},
         "metrics": metrics,
+        "fingerprint_scheme": FINGERPRINT_SCHEME,
         "excluded_estimators": sorted(skipped),
         "kept_from_previous": sorted(kept),
         "estimators": dict(sorted(estimators.items())),
@@ -261,16 +263,22 @@ def _param_notes(baseline: dict, manifest: dict | None) -> list[str]:
 
 
 def _fingerprint_notes(baseline: dict, df: pd.DataFrame) -> list[str]:
+    """Trials whose data fingerprint (files and adapter options, no code) differs from the
+    baseline's; fingerprints of another scheme are not compared (one note says so)."""
     out = []
     if "trial_fingerprint" not in df:
         return out
+    scheme = baseline.get("fingerprint_scheme", 1)
+    if scheme != FINGERPRINT_SCHEME and baseline.get("datasets"):
+        return [f"the baseline's trial fingerprints are of scheme {scheme} (this imubench writes "
+                f"{FINGERPRINT_SCHEME}: data only): not compared; `--update` records new ones"]
     now = {(r.dataset, r.trial): r.trial_fingerprint for r in df[["dataset", "trial", "trial_fingerprint"]].itertuples()}
     for ds, info in baseline.get("datasets", {}).items():
         changed = [t for t, fp in info.get("trials", {}).items()
                    if fp and (ds, t) in now and now[(ds, t)] and now[(ds, t)] != fp]
         if changed:
             out.append(f"{ds}: {len(changed)} trial(s) have different data fingerprints than at baseline time "
-                       f"(data or adapter changed), e.g. {changed[0]}")
+                       f"(their files or the adapter's options changed), e.g. {changed[0]}")
     return out
 
 

@@ -68,7 +68,8 @@ def _run_id(config: RunConfig) -> str:
 
 
 def _fingerprints(jobs: list[Job]) -> dict[str, str]:
-    """Content hash per trial (planner side; adapters hash files without loading where they can)."""
+    """Data hash per trial (planner side; adapters hash files without loading where they can),
+    with the transform chain for a transformed trial; no code (see ``DatasetAdapter.fingerprint``)."""
     out: dict[str, str] = {}
     adapters: dict[tuple, Any] = {}
     for job in jobs:
@@ -83,12 +84,8 @@ def _fingerprints(jobs: list[Job]) -> dict[str, str]:
         except Exception:  # noqa: BLE001 - the worker reports the loading error for this trial
             out[ref.key] = ""
             continue
-        if ref.transforms:
-            import inspect
-
-            from .. import transforms as tmod
-            src = inspect.getsource(tmod)
-            base = hashlib.sha256(f"{base}|{ref.transforms}|{src}".encode()).hexdigest()
+        if ref.transforms:  # the chain, not the transforms' code (that is the code version's)
+            base = hashlib.sha256(f"{base}|{ref.transforms}".encode()).hexdigest()
         out[ref.key] = base
     return out
 

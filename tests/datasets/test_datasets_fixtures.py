@@ -359,8 +359,9 @@ def test_trial_numbers_follow_the_papers_loader_order_not_the_names(tmp_path):
     assert get_dataset("euroc", tmp_path).trial_number("V1_02_medium") is None
 
 
-def test_catalog_fingerprint_covers_the_shared_readers_and_cleanups(tmp_path, monkeypatch):
-    """Editing the readers, clean-ups or alignment changes every catalogue trial's fingerprint."""
+def test_catalog_fingerprint_leaves_the_shared_readers_and_cleanups_to_the_code_version(tmp_path, monkeypatch):
+    """Editing the readers, clean-ups or alignment leaves a catalogue trial's (data) fingerprint
+    as it was: code belongs to the code version (runner.provenance), not to the data's hash."""
     import inspect
 
     from imubench.datasets import align, cleanup, readers
@@ -371,5 +372,5 @@ def test_catalog_fingerprint_covers_the_shared_readers_and_cleanups(tmp_path, mo
     getsource = inspect.getsource
     for module in (readers, cleanup, align):
         monkeypatch.setattr(inspect, "getsource", lambda obj, m=module: getsource(obj) + ("#" if obj is m else ""))
-        assert ds.fingerprint("hang_leg2") != before, module.__name__
+        assert ds.fingerprint("hang_leg2") == before, module.__name__
         monkeypatch.setattr(inspect, "getsource", getsource)
