@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test setup bench clean browser latex
+.PHONY: demo test setup bench clean browser latex wheel-test
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,11 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 -q
+
+# Build the wheel, install it with constraints.txt in a fresh venv outside the checkout, and run
+# the demo and one BROAD run (when ../shared/data has it) from there (.ci/wheel-smoke; CI runs it).
+wheel-test:
+	.ci/wheel-smoke
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks

@@ -3,9 +3,9 @@ synthetic trials: spec and seed; a transformed trial: the chain). No code goes i
 adapter, the readers or the generator leaves it unchanged and a changed fingerprint means changed data."""
 import inspect
 
+import published_layouts as L
 import pytest
 
-import published_layouts as L
 from imubench.datasets import get_dataset
 from imubench.datasets.broad import BroadDataset
 from imubench.datasets.synthetic import SyntheticDataset
