@@ -21,8 +21,8 @@ from ..core.names import UnknownNameError, canonical_name
 from ..core.registry import Registry
 
 __all__ = [
-    "DatasetAdapter", "DataNotFoundError", "DatasetFormatError", "FINGERPRINT_SCHEME", "register_dataset", "get_dataset", "list_datasets",
-    "load_dataset", "resolve_data_root", "parse_dataset_spec", "select_trials",
+    "DatasetAdapter", "DataNotFoundError", "DatasetFormatError", "register_dataset", "get_dataset", "list_datasets",
+    "load_dataset", "resolve_data_root", "parse_dataset_spec", "select_trials", "FINGERPRINT_SCHEME",
 ]
 
 ENTRY_POINT_GROUP = "imubench.datasets"

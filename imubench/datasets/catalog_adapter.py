@@ -18,6 +18,7 @@ from .config import dataset_entry
 
 __all__ = ["CatalogAdapter", "leading_number"]
 
+
 def leading_number(name: str) -> int | None:
     """``"02_undisturbed_slow_rotation_B"`` -> 2; None without a leading number."""
     m = re.match(r"(\d+)", name)
