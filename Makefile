@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint setup bench clean browser latex
+.PHONY: demo test lint setup bench clean browser latex wheel-test
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -26,6 +26,11 @@ test: $(STAMP)
 # ruff with the rules and import order of pyproject.toml [tool.ruff]
 lint: $(STAMP)
 	$(BIN)/ruff check .
+
+# Build the wheel, install it with constraints.txt in a fresh venv outside the checkout, and run
+# the demo and one BROAD run (when ../shared/data has it) from there (.ci/wheel-smoke; CI runs it).
+wheel-test:
+	.ci/wheel-smoke
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks

@@ -8,7 +8,7 @@ import click
 from rich.table import Table
 
 from ..core.registry import RegistryConflict
-from ..estimators.base import REGISTRY, estimator_class, list_estimators
+from ..estimators.base import REGISTRY, estimator_class, get_estimator, list_estimators
 from ..report.terminal import print_table
 from .common import EXIT_CHECK_FAILED, console, err_console, plugin_option, user_errors
 
@@ -73,8 +73,12 @@ def estimators_cmd(verbose: bool, check_name: str | None, plugins) -> None:
         except Exception as exc:  # noqa: BLE001 - a broken plugin is shown, not fatal
             table.add_row(name, "[red]unavailable[/]", "", "", "", "", f"{type(exc).__name__}: {exc}", *source)
             continue
-        t = cls.tags
         defaults = cls.param_defaults()
+        try:  # the default instance's tags: a learned model's shipped checkpoint sets its look-ahead
+            t = get_estimator(name).tags
+        except Exception as exc:  # noqa: BLE001 - e.g. shipped weights missing: shown, not fatal
+            table.add_row(name, "[red]unavailable[/]", "", "", "", "", f"{type(exc).__name__}: {exc}")
+            continue
         if verbose:
             params = "\n".join(f"{k}={v!r}: {cls.param_help.get(k, '')}" for k, v in defaults.items())
         else:

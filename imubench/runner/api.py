@@ -78,7 +78,8 @@ def _run_id(config: RunConfig) -> str:
 
 
 def _fingerprints(jobs: list[Job]) -> dict[str, str]:
-    """Content hash per trial (planner side; adapters hash files without loading where they can)."""
+    """Data hash per trial (planner side; adapters hash files without loading where they can),
+    with the transform chain for a transformed trial; no code (see ``DatasetAdapter.fingerprint``)."""
     out: dict[str, str] = {}
     adapters: dict[tuple, Any] = {}
     for job in jobs:
@@ -93,12 +94,8 @@ def _fingerprints(jobs: list[Job]) -> dict[str, str]:
         except Exception:  # noqa: BLE001 - the worker reports the loading error for this trial
             out[ref.key] = ""
             continue
-        if ref.transforms:
-            import inspect
-
-            from .. import transforms as tmod
-            src = inspect.getsource(tmod)
-            base = hashlib.sha256(f"{base}|{ref.transforms}|{src}".encode()).hexdigest()
+        if ref.transforms:  # the chain, not the transforms' code (that is the code version's)
+            base = hashlib.sha256(f"{base}|{ref.transforms}".encode()).hexdigest()
         out[ref.key] = base
     return out
 
@@ -113,8 +110,12 @@ def _estimator_info(specs: list[EstimatorSpec]) -> dict[str, Any]:
             checkpoint = token() if callable(token) else None
         except (OSError, ValueError) as exc:  # its jobs fail with the reason
             checkpoint = f"unreadable: {exc}"
+        try:
+            tags = est.tags  # the instance's: a checkpoint's window sets the look-ahead
+        except Exception:  # noqa: BLE001 - an unloadable checkpoint fails its jobs, with the reason
+            tags = cls.tags
         info[s.label] = {"name": s.name, "class": f"{cls.__module__}.{cls.__qualname__}", "params": s.param_dict,
-                         "tags": cls.tags.as_dict(), "tuning": cls.tuning, "packages": list(cls.packages),
+                         "tags": tags.as_dict(), "tuning": cls.tuning, "packages": list(cls.packages),
                          "checkpoint": checkpoint}
     return info
 
