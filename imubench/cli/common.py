@@ -17,6 +17,7 @@ from ..core.errors import UsageError
 from ..core.names import UnknownNameError
 from ..core.trial import TrialValidationError
 from ..datasets import DataNotFoundError, DatasetFormatError
+from ..datasets.config import use_catalogs
 
 EXIT_CHECK_FAILED = 1
 EXIT_USAGE = 2
@@ -51,6 +52,20 @@ def user_errors(fn):
             sys.exit(EXIT_USAGE)
 
     return wrapper
+
+
+def _use_catalogs(ctx, param, value):
+    """click callback of ``--catalog``: the files join the catalogues until the command ends."""
+    if value:
+        use_catalogs(value)
+        ctx.call_on_close(lambda: use_catalogs(()))
+
+
+#: ``--catalog FILE`` (repeatable) on every command that takes datasets
+CATALOG = click.option("--catalog", "catalogs", multiple=True, expose_value=False, callback=_use_catalogs,
+                       type=click.Path(exists=True, dir_okay=False), metavar="FILE",
+                       help="Dataset catalogue (TOML, the schema of datasets.toml), read after the built-in one, "
+                            "$IMUBENCH_CATALOG and ./imubench.toml; a later entry of a name wins. Repeatable.")
 
 
 def csv_list(ctx, param, value):

@@ -1,4 +1,4 @@
-"""`imubench datasets`: list, describe, verify and fetch datasets (logic in imubench.datasets)."""
+"""`imubench datasets`: list, describe, verify, fetch and add datasets (logic in imubench.datasets)."""
 from __future__ import annotations
 
 import sys
@@ -8,8 +8,10 @@ from rich.table import Table
 
 from ..datasets.catalog import dataset_info, dataset_rows, trial_rows
 from ..datasets.fetch import Download, FetchError, fetch_dataset
+from ..datasets.table import FILLS, FORMATS
+from ..datasets.table_entry import add_table_entry
 from ..datasets.verify import verify_dataset
-from .common import EXIT_CHECK_FAILED, console, err_console, user_errors
+from .common import CATALOG, EXIT_CHECK_FAILED, console, err_console, user_errors
 
 DATA_ROOT = click.option("--data-root", type=click.Path(file_okay=False), default=None,
                          help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")
@@ -18,26 +20,28 @@ STYLE = {"ok": "green", "info": "cyan", "warning": "yellow", "error": "bold red"
 
 def _list(data_root) -> None:
     table = Table(title="Datasets")
-    for col in ("name", "present", "trials", "path", "description"):
+    for col in ("name", "present", "trials", "path", "catalogue", "description"):
         table.add_column(col, overflow="fold")
     for r in dataset_rows(data_root):
         present = "[green]yes[/]" if r["present"] else "[dim]no[/]"
         table.add_row(r["name"], present, "" if r["trials"] is None else str(r["trials"]), r["path"] or "",
-                      r["description"] or (r["error"] or ""))
+                      r["catalog"], r["description"] or (r["error"] or ""))
     console.print(table)
 
 
 @click.group("datasets", invoke_without_command=True)
 @DATA_ROOT
+@CATALOG
 @click.pass_context
 def datasets_group(ctx, data_root) -> None:
-    """Datasets: `list` (default), `info NAME`, `verify NAME`, `fetch NAME`."""
+    """Datasets: `list` (default), `info NAME`, `verify NAME`, `fetch NAME`, `add NAME`."""
     if ctx.invoked_subcommand is None:
         user_errors(_list)(data_root)
 
 
 @datasets_group.command("list")
 @DATA_ROOT
+@CATALOG
 @user_errors
 def list_cmd(data_root) -> None:
     """Registered datasets, whether each is present under the data root, and its trial count."""
@@ -47,6 +51,7 @@ def list_cmd(data_root) -> None:
 @datasets_group.command("info")
 @click.argument("name")
 @DATA_ROOT
+@CATALOG
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
 @click.option("--no-trials", is_flag=True, help="Catalogue entry only; do not load trials.")
 @user_errors
@@ -54,7 +59,7 @@ def info_cmd(name, data_root, trials, no_trials) -> None:
     """Citation, licence, source, layout, splits, and one row per trial (tags, duration, rate, sensors)."""
     info = dataset_info(name, data_root)
     console.print(f"[bold]{info['name']}[/]: {info['description']}", highlight=False)
-    for key in ("citation", "licence", "homepage", "source", "layout", "path"):
+    for key in ("citation", "licence", "homepage", "source", "layout", "path", "catalog"):
         if info.get(key):
             console.print(f"  [bold]{key}:[/] {info[key]}", highlight=False, soft_wrap=True)
     for d in info["downloads"]:
@@ -93,6 +98,7 @@ def info_cmd(name, data_root, trials, no_trials) -> None:
 @datasets_group.command("verify")
 @click.argument("name")
 @DATA_ROOT
+@CATALOG
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
 @click.option("--all", "show_all", is_flag=True, help="Also list informational findings.")
 @click.option("--no-checksums", is_flag=True, help="Skip comparing files with the published sha256 values.")
@@ -123,6 +129,7 @@ def verify_cmd(name, data_root, trials, show_all, no_checksums) -> None:
 @datasets_group.command("fetch")
 @click.argument("name")
 @DATA_ROOT
+@CATALOG
 @click.option("--url", "urls", multiple=True, help="Download this URL instead of the official source (repeatable).")
 @click.option("--sha256", "shas", multiple=True, help="Expected sha256 of each --url, in order.")
 @click.option("--strip", type=int, default=0, show_default=True, help="Leading path components to drop (with --url).")
@@ -145,6 +152,40 @@ def fetch_cmd(name, data_root, urls, shas, strip, no_progress) -> None:
     for rel, blob in res.blobs:
         console.print(f"[green]ok[/] {rel}: git blob {blob} (the published file)", highlight=False, soft_wrap=True)
     console.print(f"[green]{res.extracted} files[/] in {res.target}", highlight=False)
+
+
+@datasets_group.command("add")
+@click.argument("name")
+@click.option("--files", required=True, metavar="GLOB", help="The recordings, one trial per file (named by its "
+              "stem), e.g. 'recordings/*.csv'; relative to the current directory.")
+@click.option("--time", "time_", metavar="COL:UNIT", help="Time column and its unit: s, ms, us or ns.")
+@click.option("--fs", type=click.FloatRange(min=0, min_open=True), help="Sampling rate, Hz (instead of --time).")
+@click.option("--acc", required=True, metavar="X,Y,Z:UNIT", help="Accelerometer columns and unit: m/s2 or g.")
+@click.option("--gyr", required=True, metavar="X,Y,Z:UNIT", help="Gyroscope columns and unit: rad/s or deg/s.")
+@click.option("--mag", metavar="X,Y,Z:UNIT", help="Magnetometer columns and unit: uT, nT, G or au.")
+@click.option("--quat", metavar="A,B,C,D:ORDER:DIRECTION:FRAME",
+              help="Reference quaternion columns; ORDER wxyz|xyzw, DIRECTION sensor_to_earth|earth_to_sensor, "
+                   "FRAME ENU|NED (defaults: wxyz, sensor_to_earth, ENU).")
+@click.option("--mask", metavar="COL", help="Column whose nonzero rows are scored (default: all rows).")
+@click.option("--format", "fmt", type=click.Choice(FORMATS), default=None,
+              help="File format (default: from the suffix).")
+@click.option("--delimiter", default=None, help="Field separator of text files (default: ',' for csv, tab for tsv).")
+@click.option("--axes", metavar="A,B,C", help="Axis remap, e.g. y,x,-z: imubench's x, y, z are these file axes.")
+@click.option("--fill", type=click.Choice(FILLS), default="error", show_default=True,
+              help="Rows with empty or NaN sensor cells: an error, or dropped (and counted).")
+@user_errors
+def add_cmd(name, files, time_, fs, acc, gyr, mag, quat, mask, fmt, delimiter, axes, fill) -> None:
+    """Describe your recordings as dataset NAME in ./imubench.toml (a `table` entry) and check that
+    they load; then `imubench datasets verify NAME`, `imubench run -e vqf -d NAME`."""
+    if (time_ is None) == (fs is None):
+        raise click.UsageError("give one of --time COL:UNIT and --fs HZ")
+    res = add_table_entry(name, files=files, time=time_, fs=fs, acc=acc, gyr=gyr, mag=mag, quat=quat, mask=mask,
+                          fmt=fmt, delimiter=delimiter, axes=axes, fill=fill)
+    console.print(res.text, highlight=False, markup=False, soft_wrap=True)
+    shown = ", ".join(res.trials[:5]) + (" …" if len(res.trials) > 5 else "")
+    console.print(f"wrote [datasets.{res.name}] to {res.path}: {len(res.trials)} trial(s): {shown}",
+                  highlight=False, markup=False)
+    console.print(f"next: imubench datasets verify {res.name}", highlight=False)
 
 
 def register(main: click.Group) -> None:

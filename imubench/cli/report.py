@@ -9,7 +9,7 @@ from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from ..report import BY, FORMATS, build_tables, render, rich_tables, write_boxplots
 from ..runner.rundir import METRICS_CSV, read_metrics
-from .common import console, csv_list, user_errors
+from .common import CATALOG, console, csv_list, user_errors
 
 EXTENSIONS = {".md": "markdown", ".markdown": "markdown", ".tex": "latex", ".csv": "csv", ".json": "json",
               ".txt": "terminal", ".html": "html", ".htm": "html"}
@@ -134,6 +134,7 @@ def _stats_text(tables, fmt, exclude_seen) -> str:
               help="Figure file (.png .svg .pdf); default: into RUN_DIR.")
 @click.option("--format", "fmt", type=click.Choice(["png", "svg", "pdf"]), default="png", show_default=True)
 @click.option("--ymax", type=float, default=None, help="Clip the error axis at this value (deg).")
+@CATALOG
 @click.option("--data-root", default=None, help="Where the trial's dataset lives (default: the run's data root).")
 @user_errors
 def plot_cmd(run_dir, trial, dataset, metric, estimators, by_group, output, fmt, ymax, data_root) -> None:

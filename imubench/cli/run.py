@@ -13,13 +13,14 @@ from ..report.tables import build_tables
 from ..runner.api import load_params_file, run
 from ..runner.executors import EXECUTORS
 from ..runner.plan import parse_set_options
-from .common import EXIT_JOBS_FAILED, command_line, console, csv_list, err_console, user_errors
+from .common import CATALOG, EXIT_JOBS_FAILED, command_line, console, csv_list, err_console, user_errors
 
 
 @click.command("run")
 @click.option("--estimators", "-e", callback=csv_list, help="Comma-separated estimator names (see `imubench estimators`).")
 @click.option("--datasets", "-d", callback=csv_list, help="Comma-separated dataset specs: NAME or NAME:SPLIT (e.g. broad:test).")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
+@CATALOG
 @click.option("--data-root", type=click.Path(file_okay=False), default=None, help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="Run directory (default results/<run-id>).")
 @click.option("--set", "set_", multiple=True, metavar="EST.PARAM=VALUE", help="Estimator parameter, repeatable: --set madgwick.beta=0.03")

@@ -12,7 +12,7 @@ from ..runner.plan import parse_set_options
 from ..runner.rundir import SWEEP_CSV, SWEEP_MD
 from ..runner.store import atomic_write_text
 from ..sweep import sweep
-from .common import command_line, console, csv_list, user_errors
+from .common import CATALOG, command_line, console, csv_list, user_errors
 
 
 @click.command("sweep")
@@ -21,6 +21,7 @@ from .common import command_line, console, csv_list, user_errors
 @click.option("--vary", required=True, help="NAME=V1,V2,…[UNIT], e.g. rate=50,100,200,286 or gyro_bias=0,0.5,1deg/s.")
 @click.option("--with", "base", multiple=True, help="Extra transform applied in every run, repeatable (e.g. gyro_noise=0.01).")
 @click.option("--trials", "-t", default=None, help="Glob on trial names.")
+@CATALOG
 @click.option("--data-root", type=click.Path(file_okay=False), default=None)
 @click.option("--set", "set_", multiple=True, metavar="EST.PARAM=VALUE", help="Estimator parameter, repeatable.")
 @click.option("--params", "params_file", type=click.Path(dir_okay=False, exists=True), default=None,

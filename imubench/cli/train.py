@@ -6,7 +6,7 @@ import shlex
 import click
 
 from ..core.errors import UsageError
-from .common import command_line, console, csv_list, err_console, user_errors
+from .common import CATALOG, command_line, console, csv_list, err_console, user_errors
 
 
 def _net_options(values) -> dict:
@@ -32,6 +32,7 @@ def _net_options(values) -> dict:
 @click.option("--datasets", "-d", default=None, callback=csv_list,
               help="Comma-separated dataset specs, e.g. broad:train,repoimu:train; required unless --reproduce.")
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder: best.pt, last.pt, log.csv, curve.png.")
+@CATALOG
 @click.option("--data-root", type=click.Path(file_okay=False), default=None, help="Folder holding the real datasets.")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
 @click.option("--exclude", callback=csv_list, default=None, help="Globs on trial keys (dataset/name, comma-separated) to leave out.")

@@ -8,7 +8,7 @@ import click
 from rich.table import Table
 
 from ..core.metrics import METRICS
-from .common import console, csv_list, err_console, user_errors
+from .common import CATALOG, console, csv_list, err_console, user_errors
 
 
 def _fixed_params(estimator: str, items: tuple[str, ...]) -> dict:
@@ -47,6 +47,7 @@ def _table(title: str, rows: list[dict], metrics: tuple[str, ...], selected: str
               help="Selection metric (default: total for 9D estimators, inclination for 6D).")
 @click.option("--set", "set_", multiple=True, metavar="PARAM=VALUE", help="Parameter held fixed, repeatable (e.g. legacy_c=true).")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
+@CATALOG
 @click.option("--data-root", type=click.Path(file_okay=False), default=None, help="Folder holding the real datasets.")
 @click.option("--save", "save_path", type=click.Path(dir_okay=False), default=None,
               help="Write the TAGP setting to this parameter file (merged with its other estimators) for `imubench run --params`.")

@@ -46,11 +46,15 @@ class DatasetAdapter:
     """Base class of dataset adapters. Subclasses set ``name`` and implement ``trial_names``
     and ``load_trial``; ``requires_data`` is False for generated datasets (synthetic)."""
 
-    name: ClassVar[str] = ""
+    name: str = ""
     description: ClassVar[str] = ""
     requires_data: ClassVar[bool] = True
+    #: a generic adapter (``table``) exists only through catalogue entries that name it
+    catalogue_only: ClassVar[bool] = False
 
-    def __init__(self, data_root: str | os.PathLike | None = None):
+    def __init__(self, data_root: str | os.PathLike | None = None, *, name: str | None = None):
+        if name:  # a catalogue entry using this adapter under its own name
+            self.name = canonical_name(name)
         self.data_root = resolve_data_root(data_root) if self.requires_data else None
 
     # -- location -----------------------------------------------------------------------
@@ -146,16 +150,41 @@ def register_dataset(name: str, target: str | None = None) -> Callable | None:
 
 
 def list_datasets() -> list[str]:
-    return REGISTRY.names()
+    """Dataset names: the registered adapters (generic ones excepted) and every catalogue entry."""
+    from .config import catalog_entries
+
+    names = {n for n in REGISTRY.names() if not getattr(REGISTRY.entries[n], "catalogue_only", False)}
+    return sorted(names | set(catalog_entries()))
 
 
 def dataset_class(name: str) -> type[DatasetAdapter]:
-    return REGISTRY.get(name)
+    """The adapter class of a dataset: its catalogue entry's ``adapter`` (default: the name)."""
+    from .config import dataset_entry, entry_catalog
+
+    key = canonical_name(name)
+    entry = dataset_entry(key)
+    adapter = str(entry.get("adapter", key))
+    if adapter != key and canonical_name(adapter) not in REGISTRY.names():
+        raise UnknownNameError(f"dataset adapter (in {entry_catalog(key).path} [datasets.{key}])", adapter,
+                               REGISTRY.names())
+    if not entry and key not in REGISTRY.names():
+        raise UnknownNameError("dataset", name, list_datasets())
+    return REGISTRY.get(adapter)
 
 
 def get_dataset(name: str, data_root: str | os.PathLike | None = None) -> DatasetAdapter:
-    """An adapter instance for a registered dataset name."""
-    return dataset_class(name)(data_root=data_root)
+    """An adapter instance for a dataset name (registered, or an entry of a catalogue)."""
+    cls = dataset_class(name)
+    key = canonical_name(name)
+    if cls.catalogue_only and not _has_entry(key):
+        raise UnknownNameError("dataset", name, list_datasets())
+    return cls(data_root=data_root) if key == cls.name else cls(data_root=data_root, name=key)
+
+
+def _has_entry(name: str) -> bool:
+    from .config import dataset_entry
+
+    return bool(dataset_entry(name))
 
 
 def parse_dataset_spec(spec: str) -> tuple[str, str | None]:

@@ -1,5 +1,5 @@
-"""What ``imubench datasets list`` and ``info`` show: the registry joined with ``datasets.toml``
-and the local data (the CLI only formats these records)."""
+"""What ``imubench datasets list`` and ``info`` show: the registry joined with the catalogues
+(:mod:`imubench.datasets.config`) and the local data (the CLI only formats these records)."""
 from __future__ import annotations
 
 import os
@@ -8,9 +8,19 @@ from typing import Any
 import numpy as np
 
 from .base import DataNotFoundError, get_dataset, list_datasets
-from .config import dataset_entry
+from .config import catalog_entries, dataset_entry
 
-__all__ = ["dataset_rows", "dataset_info", "trial_rows"]
+__all__ = ["dataset_rows", "dataset_info", "trial_rows", "entry_origin"]
+
+
+def entry_origin(name: str) -> str:
+    """Where a dataset's entry comes from: ``built-in``, ``./imubench.toml /path/imubench.toml``, …
+    plus the catalogues it overrides; ``registered (no catalogue entry)`` for an adapter alone."""
+    hit = catalog_entries().get(name)
+    if hit is None:
+        return "registered (no catalogue entry)"
+    _, cat, overridden = hit
+    return cat.label + (f" (overrides {', '.join(c.label for c in overridden)})" if overridden else "")
 
 
 def dataset_rows(data_root: str | os.PathLike | None = None) -> list[dict[str, Any]]:
@@ -18,17 +28,17 @@ def dataset_rows(data_root: str | os.PathLike | None = None) -> list[dict[str, A
     rows = []
     for name in list_datasets():
         row: dict[str, Any] = {"name": name, "description": "", "present": False, "path": None, "trials": None,
-                               "error": None}
+                               "error": None, "catalog": entry_origin(name)}
         try:
             ad = get_dataset(name, data_root)
-            row["description"] = ad.description
+            row["description"] = dataset_entry(name).get("description") or ad.description
             row["present"] = ad.is_present()
             row["path"] = None if not ad.requires_data else str(ad.path)
             if row["present"]:
                 row["trials"] = len(ad.trial_names())
         except DataNotFoundError as exc:
             row["error"] = str(exc)
-        except (ValueError, OSError) as exc:
+        except (ValueError, OSError, KeyError) as exc:
             row["error"] = f"{type(exc).__name__}: {exc}"
         rows.append(row)
     return rows
@@ -40,7 +50,8 @@ def dataset_info(name: str, data_root: str | os.PathLike | None = None) -> dict[
     ad = get_dataset(name, data_root)
     e = dataset_entry(ad.name)
     info: dict[str, Any] = {k: e.get(k, "") for k in ("citation", "licence", "homepage", "source", "layout", "manual")}
-    info.update(name=ad.name, description=ad.description, downloads=e.get("downloads", []),
+    info.update(name=ad.name, description=e.get("description") or ad.description, downloads=e.get("downloads", []),
+                catalog=entry_origin(ad.name),
                 git_blobs=e.get("git_blobs", {}),
                 options=getattr(ad, "options", {}), present=ad.is_present(),
                 path=str(ad.path) if ad.requires_data and ad.data_root is not None else None)

@@ -17,7 +17,7 @@ from typing import Any, Iterable
 
 from . import align, cleanup, readers
 from .base import DataNotFoundError, DatasetAdapter
-from .config import dataset_entry
+from .config import dataset_entry, entry_catalog, resolve_entry_path
 
 __all__ = ["CatalogAdapter", "leading_number"]
 
@@ -44,13 +44,13 @@ class CatalogAdapter(DatasetAdapter):
 
     default_options: dict[str, Any] = {}
 
-    def __init__(self, data_root: str | os.PathLike | None = None, **options: Any):
-        super().__init__(data_root)
+    def __init__(self, data_root: str | os.PathLike | None = None, *, name: str | None = None, **options: Any):
+        super().__init__(data_root, name=name)
         opts = dict(self.default_options)
         configured = dict(self.entry.get("options", {}))
         unknown = sorted(set(configured) - set(opts))
         if unknown:
-            raise ValueError(f"datasets.toml [datasets.{self.name}.options]: unknown option(s) {unknown}; "
+            raise ValueError(f"{self.catalogue_file} [datasets.{self.name}.options]: unknown option(s) {unknown}; "
                              f"valid: {sorted(opts)}")
         opts.update(configured)
         bad = sorted(set(options) - set(opts))
@@ -61,11 +61,26 @@ class CatalogAdapter(DatasetAdapter):
 
     def with_options(self, **options: Any) -> "CatalogAdapter":
         """A new adapter on the same data root with some options changed."""
-        return type(self)(self.data_root, **{**self.options, **options})
+        return type(self)(self.data_root, name=self.name, **{**self.options, **options})
 
     @property
     def entry(self) -> dict[str, Any]:
         return dataset_entry(self.name)
+
+    @property
+    def catalogue_file(self) -> str:
+        """The catalogue file the entry comes from (for messages)."""
+        cat = entry_catalog(self.name)
+        return str(cat.path) if cat else "datasets.toml"
+
+    @property
+    def path(self) -> Path:
+        """The dataset's folder: the ``path`` of a user catalogue's entry (relative to that file),
+        else ``<data root>/<path or name>``."""
+        return resolve_entry_path(self.name) or super().path
+
+    def is_present(self) -> bool:
+        return self.path.is_dir() if resolve_entry_path(self.name) else super().is_present()
 
     def subdir(self) -> str:
         return str(self.entry.get("path", self.name))
@@ -130,7 +145,7 @@ class CatalogAdapter(DatasetAdapter):
             if isinstance(members, str):
                 continue
             if not isinstance(members, list) or not all(isinstance(m, (int, str)) for m in members):
-                raise ValueError(f"datasets.toml [datasets.{self.name}.splits] {split}: expected a list of "
+                raise ValueError(f"{self.catalogue_file} [datasets.{self.name}.splits] {split}: expected a list of "
                                  f"trial numbers and glob patterns, or \"not OTHER\"; got {members!r}")
             nums = {m for m in members if isinstance(m, int)}
             pats = [m for m in members if isinstance(m, str)]
@@ -140,7 +155,7 @@ class CatalogAdapter(DatasetAdapter):
             if isinstance(members, str):
                 m = re.fullmatch(r"not\s+(\S+)", members.strip())
                 if not m or m.group(1) not in out:
-                    raise ValueError(f"datasets.toml [datasets.{self.name}.splits] {split} = {members!r}: "
+                    raise ValueError(f"{self.catalogue_file} [datasets.{self.name}.splits] {split} = {members!r}: "
                                      f"expected \"not OTHER\" with OTHER one of {sorted(out)}")
                 other = set(out[m.group(1)])
                 out[split] = [n for n in names if n not in other]
@@ -151,7 +166,7 @@ class CatalogAdapter(DatasetAdapter):
         rel = []
         for p in files:
             try:
-                rel.append(str(Path(p).relative_to(self.data_root)))
+                rel.append(str(Path(p).relative_to(self.data_root)) if self.data_root else str(p))
             except ValueError:
                 rel.append(str(p))
         return {"files": rel, "adapter_options": dict(self.options), "paper_number": self.trial_number(name)}

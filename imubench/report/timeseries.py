@@ -40,6 +40,7 @@ def plot_trial(run_dir: str | Path, trial: str, dataset: str | None = None, metr
     """Write the error-over-time figure of one trial; returns its path
     (default ``RUN_DIR/timeseries_<dataset>_<trial>_<metric>.<fmt>``)."""
     from ..datasets.base import get_dataset
+    from ..datasets.config import catalogs_in_use
 
     if metric not in METRICS:
         raise UsageError(f"unknown metric '{metric}'; valid metrics: {', '.join(METRICS)}")
@@ -76,7 +77,8 @@ def plot_trial(run_dir: str | Path, trial: str, dataset: str | None = None, metr
                              f"'{metric}' is n/a (try inclination or total_aligned)")
     manifest = read_manifest(run_dir)
     root = data_root or manifest.get("config", {}).get("data_root")
-    tr = get_dataset(dataset, root).load_trial(trial)
+    with catalogs_in_use(manifest.get("config", {}).get("catalogs", [])):
+        tr = get_dataset(dataset, root).load_trial(trial)
     for label, q in list(estimates.items()):
         if q.shape != (tr.n, 4):
             estimates.pop(label)

@@ -17,6 +17,7 @@ import pandas as pd
 
 from ..core.errors import UsageError
 from ..datasets.base import get_dataset
+from ..datasets.config import catalogs_in_use, user_catalog_paths
 from ..estimators.base import estimator_class
 from .execute import cached_row, failed_row
 from .executors import EXECUTORS, default_jobs, execute
@@ -44,6 +45,7 @@ class RunConfig:
     save_estimates: bool = False
     timeout: float | None = None
     transforms: list[list[str]] = field(default_factory=list)
+    catalogs: list[str] = field(default_factory=list)  # the dataset catalogues beyond the built-in one
 
 
 def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
@@ -116,6 +118,11 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
     """
     if config.executor not in EXECUTORS:
         raise UsageError(f"unknown executor '{config.executor}'; valid executors: {', '.join(EXECUTORS)}")
+    with catalogs_in_use(config.catalogs):
+        return _run_config(config, out, results_dir, command, progress, log, resumed)
+
+
+def _run_config(config: RunConfig, out, results_dir, command, progress, log, resumed) -> pd.DataFrame:
     jobs = plan_jobs(config.estimators, config.datasets, config.trials, config.data_root, config.params,
                      config.timeout, config.save_estimates, [tuple(c) for c in config.transforms] or None)
     if not jobs:
@@ -160,7 +167,7 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
     groups: dict[str, list[Job]] = {}
     for job in pending:
         groups.setdefault(job.trial.key, []).append(job)
-    context = {"cache_dir": cache_dir, "fingerprints": fingerprints,
+    context = {"cache_dir": cache_dir, "fingerprints": fingerprints, "catalogs": config.catalogs,
                "estimates_dir": str(run_dir / ESTIMATES) if config.save_estimates else None}
 
     def report(new_rows):
@@ -199,7 +206,7 @@ def run(estimators: list[str] | str, datasets: list[str] | str, trials: str | No
         executor: str = "process", jobs: int | None = None, scheduler: str | None = None, cache: bool = True,
         cache_dir: str | None = None, save_estimates: bool = False, timeout: float | None = None,
         out: str | Path | None = None, results_dir: str | Path = "results", resume: str | Path | None = None,
-        transforms: list[list[str]] | None = None, **kwargs: Any) -> pd.DataFrame:
+        transforms: list[list[str]] | None = None, catalogs: list[str] | None = None, **kwargs: Any) -> pd.DataFrame:
     """Run every estimator on every selected trial; one metrics row per job.
 
     ``estimators``: registered names (``"madgwick,vqf"`` or a list); ``datasets``: specs like
@@ -221,5 +228,6 @@ def run(estimators: list[str] | str, datasets: list[str] | str, trials: str | No
         trials=trials, data_root=str(data_root) if data_root else None, params=params or {},
         executor=executor, jobs=jobs or (default_jobs() if executor != "serial" else 1), scheduler=scheduler,
         cache=cache, cache_dir=str(cache_dir) if cache_dir else None, save_estimates=save_estimates,
-        timeout=timeout, transforms=[list(c) for c in transforms or []])
+        timeout=timeout, transforms=[list(c) for c in transforms or []],
+        catalogs=[str(Path(c).resolve()) for c in catalogs] if catalogs is not None else user_catalog_paths())
     return run_config(config, out=out, results_dir=results_dir, **kwargs)

@@ -23,6 +23,7 @@ from ..core.fastmetrics import evaluate_fast
 from ..core.metrics import METRICS
 from ..core.trial import Trial
 from ..datasets.base import get_dataset
+from ..datasets.config import catalogs_in_use, entry_catalog
 from ..estimators.base import Estimator, get_estimator
 from .plan import Job, TrialRef
 from .provenance import code_version
@@ -41,7 +42,8 @@ class JobTimeout(Exception):
 
 def load_trial(ref: TrialRef) -> Trial:
     """Load a trial in this worker (a small LRU cache keeps the last few)."""
-    key = (ref.dataset, ref.name, ref.data_root, ref.transforms)
+    cat = entry_catalog(ref.dataset)  # one name may be a different dataset in another catalogue
+    key = (ref.dataset, ref.name, ref.data_root, ref.transforms, str(cat.path) if cat else None)
     if key in _TRIALS:
         _TRIALS.move_to_end(key)
         return _TRIALS[key]
@@ -158,9 +160,15 @@ def run_jobs(jobs: list[Job], context: dict[str, Any]) -> list[dict[str, Any]]:
     """Run a group of jobs (normally one trial's) and return one result row per job.
 
     ``context``: ``cache_dir`` (str or None), ``estimates_dir`` (str or None) and
-    ``fingerprints`` ({trial key: content hash}, computed by the planner).
-    A trial that cannot be loaded fails all its jobs with the loader's message.
+    ``fingerprints`` ({trial key: content hash}, computed by the planner), ``catalogs`` (the
+    run's dataset catalogue files). A trial that cannot be loaded fails all its jobs with the
+    loader's message.
     """
+    with catalogs_in_use(context.get("catalogs", [])):
+        return _run_jobs(jobs, context)
+
+
+def _run_jobs(jobs: list[Job], context: dict[str, Any]) -> list[dict[str, Any]]:
     cache = ResultCache(context["cache_dir"]) if context.get("cache_dir") else None
     estimates_dir = Path(context["estimates_dir"]) if context.get("estimates_dir") else None
     fingerprints = context.get("fingerprints", {})
