@@ -319,9 +319,12 @@ def _notes(t: ErrorTable) -> list[str]:
                    for j, c in enumerate(t.columns) if t.trial_seen[:, j].any()]
         notes.append(f"{DAGGER} the estimator saw this trial in training or validation: not a test result "
                      f"({'; '.join(seen_by)}). 'Average, unseen trials' leaves those trials out.")
-    if (t.status == "na").any():
+    if (t.status == "na").any() and METRICS[t.metric].needs_heading:
         notes.append("n/a: the metric needs heading, which this estimator (6D / yaw-free) or this trial's "
-                     "reference cannot provide; use inclination or total_aligned.")
+                     "reference cannot provide (or the trial has no reference); use inclination or total_aligned.")
+    elif (t.status == "na").any():
+        notes.append("n/a: no reference sample to score against (the trial has no reference, or none where "
+                     "it is scored).")
     if (t.status == "failed").any():
         notes.append("failed: the job failed (see the `error` column of metrics.csv).")
     if (t.status == "missing").any():
