@@ -12,6 +12,7 @@ import sys
 
 import click
 from rich.console import Console
+from rich.markup import escape
 
 from ..core.errors import UsageError
 from ..core.names import UnknownNameError
@@ -48,7 +49,7 @@ def user_errors(fn):
         except USER_ERRORS as exc:
             if debug_enabled():
                 raise
-            err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+            err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
             sys.exit(EXIT_USAGE)
 
     return wrapper

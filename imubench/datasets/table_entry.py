@@ -119,6 +119,8 @@ def add_table_entry(name: str, files: str, **specs: Any) -> TableEntry:
     old = target.read_text(encoding="utf-8") if target.is_file() else ""
     if re.search(rf"^\s*\[datasets\.{re.escape(key)}\]", old, flags=re.M):
         raise UsageError(f"{target} already has [datasets.{key}]: edit it there, or remove it first")
+    if not any(Path(p).is_file() for p in glob.glob(files, recursive=True)):
+        raise UsageError(f"--files {files!r}: no file matches (from {Path.cwd()})")
     path, options = table_options(files, **specs)
     text = entry_toml(key, path, options)
     new = (old.rstrip("\n") + "\n\n" if old.strip() else "") + text
@@ -129,7 +131,5 @@ def add_table_entry(name: str, files: str, **specs: Any) -> TableEntry:
             trials = get_dataset(key).trial_names()
     finally:
         trial_file.unlink()
-    if not trials:
-        raise UsageError(f"--files {files!r}: no file matches (from {Path.cwd()})")
     target.write_text(new, encoding="utf-8")
     return TableEntry(key, target, text, trials)
