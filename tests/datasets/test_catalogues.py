@@ -13,14 +13,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import table_files as T
 from click.testing import CliRunner
 
 from imubench.cli import main
 from imubench.core.errors import UsageError
-from imubench.datasets import get_dataset, list_datasets
 from imubench.datasets import config as C
-
-import table_files as T
+from imubench.datasets import get_dataset, list_datasets
 
 REPO = Path(__file__).resolve().parents[2]
 WIDE = {"COLUMNS": "250"}

@@ -6,6 +6,7 @@ import h5py
 import numpy as np
 import pytest
 import scipy.io
+import table_files as T
 
 from imubench.core import quat as Q
 from imubench.core.errors import UsageError
@@ -13,8 +14,6 @@ from imubench.core.names import UnknownNameError
 from imubench.datasets import DatasetFormatError, get_dataset
 from imubench.datasets.config import use_catalogs
 from imubench.datasets.verify import verify_dataset
-
-import table_files as T
 
 
 @pytest.fixture(autouse=True)
@@ -148,9 +147,9 @@ def test_reference_earth_to_sensor_in_ned_is_turned_into_sensor_to_enu(tmp_path,
     for i, c in enumerate("wxyz"):
         df[f"q{c}"] = q_file[:, i]
     df.to_csv(tmp_path / "rec" / "walk.csv", index=False)
-    catalogue(tmp_path, T.CSV_OPTIONS.replace('["qx", "qy", "qz", "qw"], order = "xyzw", direction = "sensor_to_earth", '
-                                              'frame = "ENU"', '["qw", "qx", "qy", "qz"], order = "wxyz", '
-                                              'direction = "earth_to_sensor", frame = "NED"'))
+    catalogue(tmp_path, T.CSV_OPTIONS.replace(
+        '["qx", "qy", "qz", "qw"], order = "xyzw", direction = "sensor_to_earth", frame = "ENU"',
+        '["qw", "qx", "qy", "qz"], order = "wxyz", direction = "earth_to_sensor", frame = "NED"'))
     got = get_dataset("mine").load_trial("walk")
     assert np.max(angle_deg(got.quat_ref, trial.quat_ref)) < 1e-5
     # gravity check: the reference's "up" in the sensor frame is what the accelerometer sees at rest
