@@ -57,3 +57,20 @@ gyr = { columns = ["gyr_x", "gyr_y", "gyr_z"], unit = "deg/s" }
 mag = { columns = ["mag_x", "mag_y", "mag_z"], unit = "uT" }
 quat = { columns = ["qx", "qy", "qz", "qw"], order = "xyzw", direction = "sensor_to_earth", frame = "ENU" }
 mask = { column = "moving" }'''
+
+
+#: the recordings of docs/your-data.md: synthetic trials written as a user's CSV files
+DOC_RECORDINGS = {"walk_1": "slow_rotation_100hz", "walk_2": "fast_rotation_200hz"}
+
+
+def write_doc_recordings(folder: Path) -> list[Path]:
+    """``folder/walk_1.csv`` and ``walk_2.csv``: time in ms, acc in g, gyro in deg/s, mag in µT,
+    the reference as qx, qy, qz, qw, and a 0/1 ``moving`` column."""
+    from imubench.datasets import get_dataset
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for name, trial in DOC_RECORDINGS.items():
+        df = trial_frame(get_dataset("synthetic").load_trial(trial))
+        df.to_csv(folder / f"{name}.csv", index=False, float_format="%.6f")
+        out.append(folder / f"{name}.csv")
+    return out
