@@ -4,6 +4,7 @@ from __future__ import annotations
 import sys
 
 import click
+from rich.markup import escape
 from rich.table import Table
 
 from ..datasets.catalog import dataset_info, dataset_rows, trial_rows
@@ -59,7 +60,7 @@ def info_cmd(name, data_root, trials, no_trials) -> None:
     """Citation, licence, source, layout, splits, and one row per trial (tags, duration, rate, sensors)."""
     info = dataset_info(name, data_root)
     console.print(f"[bold]{info['name']}[/]: {info['description']}", highlight=False)
-    for key in ("citation", "licence", "homepage", "source", "layout", "path", "catalog"):
+    for key in ("citation", "licence", "homepage", "source", "layout", "path", "catalogue"):
         if info.get(key):
             console.print(f"  [bold]{key}:[/] {info[key]}", highlight=False, soft_wrap=True)
     for d in info["downloads"]:
@@ -70,14 +71,15 @@ def info_cmd(name, data_root, trials, no_trials) -> None:
     if info.get("manual"):
         console.print(f"  [bold]manual:[/] {info['manual']}", highlight=False, soft_wrap=True)
     if info["options"]:
-        console.print("  [bold]options:[/] " + ", ".join(f"{k}={v!r}" for k, v in info["options"].items()),
-                      highlight=False)
+        console.print("  [bold]options:[/] " + escape(", ".join(f"{k}={v!r}" for k, v in info["options"].items()
+                                                                 if v is not None)), highlight=False)
     if not info["present"]:
         hint = f"; `imubench datasets fetch {info['name']}` downloads it" if info["downloads"] else ""
         console.print(f"  [yellow]not present locally[/] (expected at {info['path']}){hint}", highlight=False,
                       soft_wrap=True)
         return
-    console.print("  [bold]splits:[/] " + ", ".join(f"{k} ({v})" for k, v in info["splits"].items()), highlight=False)
+    console.print("  [bold]splits:[/] " + (", ".join(f"{k} ({v})" for k, v in info["splits"].items()) or "none"),
+                  highlight=False)
     if no_trials:
         return
     table = Table(title=f"{info['name']} trials")
@@ -184,8 +186,8 @@ def add_cmd(name, files, time_, fs, acc, gyr, mag, quat, mask, fmt, delimiter, a
     console.print(res.text, highlight=False, markup=False, soft_wrap=True)
     shown = ", ".join(res.trials[:5]) + (" …" if len(res.trials) > 5 else "")
     console.print(f"wrote [datasets.{res.name}] to {res.path}: {len(res.trials)} trial(s): {shown}",
-                  highlight=False, markup=False)
-    console.print(f"next: imubench datasets verify {res.name}", highlight=False)
+                  highlight=False, markup=False, soft_wrap=True)
+    console.print(f"next: imubench datasets verify {res.name}", highlight=False, soft_wrap=True)
 
 
 def register(main: click.Group) -> None:

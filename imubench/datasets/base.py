@@ -174,17 +174,13 @@ def dataset_class(name: str) -> type[DatasetAdapter]:
 
 def get_dataset(name: str, data_root: str | os.PathLike | None = None) -> DatasetAdapter:
     """An adapter instance for a dataset name (registered, or an entry of a catalogue)."""
-    cls = dataset_class(name)
-    key = canonical_name(name)
-    if cls.catalogue_only and not _has_entry(key):
-        raise UnknownNameError("dataset", name, list_datasets())
-    return cls(data_root=data_root) if key == cls.name else cls(data_root=data_root, name=key)
-
-
-def _has_entry(name: str) -> bool:
     from .config import dataset_entry
 
-    return bool(dataset_entry(name))
+    cls = dataset_class(name)
+    key = canonical_name(name)
+    if cls.catalogue_only and not dataset_entry(key):
+        raise UnknownNameError("dataset", name, list_datasets())
+    return cls(data_root=data_root) if key == cls.name else cls(data_root=data_root, name=key)
 
 
 def parse_dataset_spec(spec: str) -> tuple[str, str | None]:

@@ -51,7 +51,7 @@ def dataset_info(name: str, data_root: str | os.PathLike | None = None) -> dict[
     e = dataset_entry(ad.name)
     info: dict[str, Any] = {k: e.get(k, "") for k in ("citation", "licence", "homepage", "source", "layout", "manual")}
     info.update(name=ad.name, description=e.get("description") or ad.description, downloads=e.get("downloads", []),
-                catalog=entry_origin(ad.name),
+                catalogue=entry_origin(ad.name),
                 git_blobs=e.get("git_blobs", {}),
                 options=getattr(ad, "options", {}), present=ad.is_present(),
                 path=str(ad.path) if ad.requires_data and ad.data_root is not None else None)

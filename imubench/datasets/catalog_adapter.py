@@ -79,9 +79,6 @@ class CatalogAdapter(DatasetAdapter):
         else ``<data root>/<path or name>``."""
         return resolve_entry_path(self.name) or super().path
 
-    def is_present(self) -> bool:
-        return self.path.is_dir() if resolve_entry_path(self.name) else super().is_present()
-
     def subdir(self) -> str:
         return str(self.entry.get("path", self.name))
 
@@ -89,6 +86,9 @@ class CatalogAdapter(DatasetAdapter):
     @cached_property
     def index(self) -> dict[str, Any]:
         root = self.path
+        if not root.is_dir() and resolve_entry_path(self.name):
+            raise DataNotFoundError(f"dataset '{self.name}': folder not found: {root} (path = "
+                                    f"{self.entry['path']!r} in {self.catalogue_file})")
         if not root.is_dir():
             raise DataNotFoundError(
                 f"dataset '{self.name}': folder not found: {root} (data root {self.data_root}); expected layout: "

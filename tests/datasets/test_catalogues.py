@@ -49,7 +49,25 @@ def recording(folder: Path, trial, name: str = "walk") -> Path:
 
 
 def listing(output: str) -> dict[str, str]:
-    return {ln.split("│")[1].strip(): ln for ln in output.splitlines() if ln.count("│") > 5}
+    """``{dataset: its row's text}``, a row's folded lines joined and all whitespace removed (the
+    table's width depends on the terminal)."""
+    rows: dict[str, list[list[str]]] = {}
+    last = None
+    for ln in output.splitlines():
+        if ln.count("│") <= 5:
+            continue
+        cells = [c.strip() for c in ln.split("│")[1:-1]]
+        if cells[0]:
+            last = cells[0]
+            rows[last] = [[c] for c in cells]
+        elif last is not None:
+            for acc, c in zip(rows[last], cells, strict=True):
+                acc.append(c)
+    return {name: "│".join("".join("".join(parts).split()) for parts in cols) for name, cols in rows.items()}
+
+
+def squeeze(text: str) -> str:
+    return "".join(text.split())
 
 
 # -- the built-in catalogue ------------------------------------------------------------------------------------
@@ -169,9 +187,9 @@ def test_list_says_where_each_entry_comes_from(tmp_path, isolated, trial):
     res = CliRunner().invoke(main, ["datasets", "list", "--catalog", str(other)], env=WIDER)
     assert res.exit_code == 0, res.output
     rows = listing(res.output)
-    assert "built-in" in rows["broad"] and f"./imubench.toml {isolated / 'imubench.toml'}" in rows["local"]
-    assert "yes" in rows["local"] and "│ 1 " in rows["local"]
-    assert f"--catalog {other} (overrides built-in)" in rows["synthetic"]
+    assert "built-in" in rows["broad"] and squeeze(f"./imubench.toml {isolated / 'imubench.toml'}") in rows["local"]
+    assert "│yes│1│" in rows["local"]
+    assert squeeze(f"--catalog {other} (overrides built-in)") in rows["synthetic"]
     # the option is scoped to its command
     res = CliRunner().invoke(main, ["datasets"], env=WIDER)
     assert "built-in" in listing(res.output)["synthetic"]
@@ -256,3 +274,13 @@ def test_plot_reads_the_trial_through_the_runs_catalogue(tmp_path, isolated, tri
     res = CliRunner().invoke(main, ["plot", str(run_dir), "--trial", "walk"], env=WIDE)
     assert res.exit_code == 0, res.output
     assert (run_dir / "timeseries_mine_walk_inclination.png").is_file()
+
+
+def test_a_missing_folder_names_the_catalogue_that_says_where(tmp_path):
+    cat = T.write_catalogue(tmp_path / "c.toml", "mine", "gone", T.CSV_OPTIONS)
+    C.use_catalogs([cat])
+    from imubench.datasets import DataNotFoundError
+    with pytest.raises(DataNotFoundError, match=rf"dataset 'mine': folder not found: {tmp_path}/gone "
+                                                rf"\(path = 'gone' in {cat}\)"):
+        get_dataset("mine").trial_names()
+    assert not get_dataset("mine").is_present()
