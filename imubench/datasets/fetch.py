@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any, Callable
 
-from .base import DataNotFoundError, dataset_class, resolve_data_root
+from .base import DataNotFoundError, get_dataset, resolve_data_root
 from .config import dataset_entry
 from .readers import check_git_blobs, git_blob_sha1, sha256_file
 
@@ -296,7 +296,7 @@ def fetch_dataset(name: str, data_root: str | os.PathLike | None = None, downloa
     ``downloads`` overrides the ``datasets.toml`` entries (tests and mirrors). Without any,
     :class:`FetchUnavailableError` carries the manual instructions from ``datasets.toml``.
     """
-    cls = dataset_class(name)
+    cls = get_dataset(name, data_root)  # the adapter; its name is the catalogue entry's
     downloads = list(downloads) if downloads else configured_downloads(cls.name)
     if not downloads:
         manual = dataset_entry(cls.name).get("manual") or "see docs/datasets.md"
@@ -304,7 +304,7 @@ def fetch_dataset(name: str, data_root: str | os.PathLike | None = None, downloa
     root = resolve_data_root(data_root)
     if root is None:
         raise DataNotFoundError(f"fetch {cls.name}: no data root; pass --data-root DIR or set $IMUBENCH_DATA")
-    target = root / str(dataset_entry(cls.name).get("path", cls.name))
+    target = cls.path
     cache = root / ".downloads"
     files = []
     extracted = 0

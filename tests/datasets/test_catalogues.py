@@ -284,3 +284,34 @@ def test_a_missing_folder_names_the_catalogue_that_says_where(tmp_path):
                                                 rf"\(path = 'gone' in {cat}\)"):
         get_dataset("mine").trial_names()
     assert not get_dataset("mine").is_present()
+
+
+def test_fetch_follows_a_user_entry_of_its_own_name_and_folder(tmp_path):
+    """`datasets fetch NAME --catalog FILE`: the entry's downloads (a mirror on 127.0.0.1), into
+    the entry's folder (relative to its catalogue)."""
+    import functools
+    import threading
+    from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
+
+    import published_layouts as L
+    src = tmp_path / "src"
+    L.write_broad(src, "02_undisturbed_slow_rotation_B", L.motion(100.0, 3.0, seed=3), 100.0, "mat")
+    shutil.make_archive(str(tmp_path / "served" / "mirror"), "zip", src)
+    handler = functools.partial(SimpleHTTPRequestHandler, directory=str(tmp_path / "served"))
+    handler.log_message = lambda *a: None
+    httpd = ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True).start()
+    try:
+        url = f"http://127.0.0.1:{httpd.server_address[1]}/mirror.zip"
+        cat = tmp_path / "cat.toml"
+        cat.write_text(f'[datasets.mybroad]\nadapter = "broad"\npath = "mine/broad"\n'
+                       f'downloads = [{{ url = "{url}", sha256 = "" }}]\n')
+        res = CliRunner().invoke(main, ["datasets", "fetch", "mybroad", "--catalog", str(cat), "--data-root",
+                                        str(tmp_path / "root"), "--no-progress"], env=WIDE)
+    finally:
+        httpd.shutdown()
+        httpd.server_close()
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "mine" / "broad" / "data_mat" / "02_undisturbed_slow_rotation_B.mat").is_file()
+    C.use_catalogs([cat])
+    assert get_dataset("mybroad").trial_names() == ["02_undisturbed_slow_rotation_B"]
