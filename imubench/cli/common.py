@@ -13,11 +13,13 @@ import sys
 
 import click
 from rich.console import Console
+from rich.markup import escape
 
 from ..core.errors import UsageError
 from ..core.names import UnknownNameError
 from ..core.trial import TrialValidationError
 from ..datasets import DataNotFoundError, DatasetFormatError
+from ..datasets.config import use_catalogs
 
 EXIT_CHECK_FAILED = 1
 EXIT_USAGE = 2
@@ -48,10 +50,24 @@ def user_errors(fn):
         except USER_ERRORS as exc:
             if debug_enabled():
                 raise
-            err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+            err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
             sys.exit(EXIT_USAGE)
 
     return wrapper
+
+
+def _use_catalogs(ctx, param, value):
+    """click callback of ``--catalog``: the files join the catalogues until the command ends."""
+    if value:
+        use_catalogs(value)
+        ctx.call_on_close(lambda: use_catalogs(()))
+
+
+#: ``--catalog FILE`` (repeatable) on every command that takes datasets
+CATALOG = click.option("--catalog", "catalogs", multiple=True, expose_value=False, callback=_use_catalogs,
+                       type=click.Path(exists=True, dir_okay=False), metavar="FILE",
+                       help="Dataset catalogue (TOML, the schema of datasets.toml), read after the built-in one, "
+                            "$IMUBENCH_CATALOG and ./imubench.toml; a later entry of a name wins. Repeatable.")
 
 
 def csv_list(ctx, param, value):

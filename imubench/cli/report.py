@@ -11,7 +11,7 @@ from ..core.metrics import METRICS
 from ..report import BY, FORMATS, build_tables, render, rich_tables, write_boxplots
 from ..report.tables import select_rows
 from ..runner.rundir import METRICS_CSV, read_metrics
-from .common import console, csv_list, plugin_option, user_errors
+from .common import CATALOG, console, csv_list, plugin_option, user_errors
 from ..report.terminal import print_table
 
 EXTENSIONS = {".md": "markdown", ".markdown": "markdown", ".tex": "latex", ".csv": "csv", ".json": "json",
@@ -152,6 +152,7 @@ def _stats_text(tables, fmt, exclude_seen) -> str:
 @click.option("--format", "fmt", type=click.Choice(["png", "svg", "pdf"]), default="png", show_default=True,
               help="File format when writing into RUN_DIR.")
 @click.option("--ymax", type=float, default=None, help="Clip the error axis at this value (deg).")
+@CATALOG
 @click.option("--data-root", type=click.Path(file_okay=False), default=None,
               help="Folder holding the real datasets, for --trial (default: the run's data root).")
 @plugin_option

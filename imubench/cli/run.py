@@ -12,7 +12,7 @@ from ..report.render import rich_tables
 from ..report.tables import build_tables
 from ..runner.api import run
 from ..runner.executors import EXECUTORS
-from .common import (EXIT_JOBS_FAILED, command_line, console, csv_list, err_console, plugin_option, run_params,
+from .common import (CATALOG, EXIT_JOBS_FAILED, command_line, console, csv_list, err_console, plugin_option, run_params,
                      user_errors)
 from ..report.terminal import print_table
 
@@ -23,6 +23,7 @@ from ..report.terminal import print_table
                    "(madgwick,madgwick@tuned), whose parameters --set/--params key by that label.")
 @click.option("--datasets", "-d", callback=csv_list, help="Comma-separated dataset specs: NAME or NAME:SPLIT (e.g. broad:test).")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
+@CATALOG
 @click.option("--data-root", type=click.Path(file_okay=False), default=None, help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="Run directory (default results/<run-id>).")
 @click.option("--set", "set_", multiple=True, metavar="EST.PARAM=VALUE",

@@ -8,7 +8,7 @@ import click
 from rich.table import Table
 
 from ..core.metrics import METRICS
-from .common import console, csv_list, err_console, plugin_option, user_errors
+from .common import CATALOG, console, csv_list, err_console, plugin_option, user_errors
 from ..report.terminal import print_table
 
 
@@ -50,6 +50,7 @@ def _table(title: str, rows: list[dict], metrics: tuple[str, ...], selected: str
               help="Selection metric (default: total for 9D estimators, inclination for 6D).")
 @click.option("--set", "set_", multiple=True, metavar="PARAM=VALUE", help="Parameter held fixed, repeatable (e.g. legacy_c=true).")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
+@CATALOG
 @click.option("--data-root", type=click.Path(file_okay=False), default=None,
               help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")
 @click.option("--save", "save_path", type=click.Path(dir_okay=False), default=None,

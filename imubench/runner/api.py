@@ -21,6 +21,7 @@ from ..core.names import canonical_name
 from ..core.plugins import load_plugins, plugin_specs
 from ..core.registry import class_target
 from ..datasets.base import get_dataset
+from ..datasets.config import catalogs_in_use, user_catalog_paths
 from ..estimators.base import Estimator, estimator_class, list_estimators, register_estimator
 from .execute import CACHE_WRITE_ERROR, cached_row, failed_row, prepare_worker
 from .executors import EXECUTORS, default_jobs, execute
@@ -54,6 +55,7 @@ class RunConfig:
     plugins: list[str] = field(default_factory=list)
     #: classes of estimator instances given to :func:`run`: name -> ``"module:Qualname"``
     classes: dict[str, str] = field(default_factory=dict)
+    catalogs: list[str] = field(default_factory=list)  # the dataset catalogues beyond the built-in one
 
 
 def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
@@ -149,6 +151,12 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
     if config.executor not in EXECUTORS:
         raise UsageError(f"unknown executor '{config.executor}'; valid executors: {', '.join(EXECUTORS)}")
     prepare_worker(config.plugins, config.classes)
+    with catalogs_in_use(config.catalogs):
+        return _run_config(config, out, results_dir, command, progress, log, resumed, notice)
+
+
+def _run_config(config: RunConfig, out, results_dir, command, progress, log, resumed,
+                notice) -> pd.DataFrame:
     jobs = plan_jobs(config.estimators, config.datasets, config.trials, config.data_root, config.params,
                      config.timeout, config.save_estimates, [tuple(c) for c in config.transforms] or None)
     if not jobs:
@@ -238,7 +246,7 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
     for job in pending:
         groups.setdefault(job.trial.key, []).append(job)
     context = {"cache_dir": cache_dir, "fingerprints": fingerprints, "plugins": config.plugins,
-               "classes": config.classes,
+               "classes": config.classes, "catalogs": config.catalogs,
                "estimates_dir": str(run_dir / ESTIMATES) if config.save_estimates else None}
     uncached: list[str] = []
 
@@ -358,7 +366,8 @@ def run(estimators: list[str | Estimator] | str, datasets: list[str] | str, tria
         executor: str = "process", jobs: int | None = None, scheduler: str | None = None, cache: bool = True,
         cache_dir: str | None = None, save_estimates: bool = False, timeout: float | None = None,
         out: str | Path | None = None, results_dir: str | Path = "results", resume: str | Path | None = None,
-        transforms: list[list[str]] | None = None, plugins: list[str] | None = None, **kwargs: Any) -> pd.DataFrame:
+        transforms: list[list[str]] | None = None, plugins: list[str] | None = None,
+        catalogs: list[str] | None = None, **kwargs: Any) -> pd.DataFrame:
     """Run every estimator on every selected trial; one metrics row per job.
 
     ``estimators``: registered names or labelled variants (``"madgwick,madgwick@tuned"`` or a
@@ -390,5 +399,6 @@ def run(estimators: list[str | Estimator] | str, datasets: list[str] | str, tria
         trials=trials, data_root=str(data_root) if data_root else None, params=params,
         executor=executor, jobs=jobs or (default_jobs() if executor != "serial" else 1), scheduler=scheduler,
         cache=cache, cache_dir=str(cache_dir) if cache_dir else None, save_estimates=save_estimates,
-        timeout=timeout, transforms=[list(c) for c in transforms or []], plugins=plugin_list, classes=classes)
+        timeout=timeout, transforms=[list(c) for c in transforms or []], plugins=plugin_list, classes=classes,
+        catalogs=[str(Path(c).resolve()) for c in catalogs] if catalogs is not None else user_catalog_paths())
     return run_config(config, out=out, results_dir=results_dir, **kwargs)
