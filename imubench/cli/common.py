@@ -2,7 +2,9 @@
 
 Exit codes: 0 success; 1 a check failed (e.g. `datasets verify`, `check`); 2 bad usage
 (unknown estimator/dataset/metric name, bad option or input); 3 the run finished but some jobs
-failed. A usage error is one message line; any other exception is a bug and shows its
+failed; 4 the run stopped before the end (Dask scheduler lost, no worker within --timeout:
+finished jobs kept, resumable; a signal gives 128 + its number, 130 for SIGINT, 143 for SIGTERM).
+A usage error is one message line; any other exception is a bug and shows its
 traceback; ``imubench --debug`` shows the traceback of usage errors too.
 """
 from __future__ import annotations
@@ -21,6 +23,7 @@ from ..datasets import DataNotFoundError, DatasetFormatError
 EXIT_CHECK_FAILED = 1
 EXIT_USAGE = 2
 EXIT_JOBS_FAILED = 3
+EXIT_INTERRUPTED = 4
 
 #: what the user can fix: a one-line message and exit 2 (click's own usage errors exit 2 too)
 USER_ERRORS = (UsageError, UnknownNameError, DataNotFoundError, DatasetFormatError, TrialValidationError,

@@ -1,6 +1,7 @@
 """`imubench report` (tables, statistics, HTML, run comparison) and `imubench plot` (figures)."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import click
@@ -9,7 +10,7 @@ from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from ..report import BY, FORMATS, build_tables, render, rich_tables, write_boxplots
 from ..runner.rundir import METRICS_CSV, read_metrics
-from .common import console, csv_list, user_errors
+from .common import EXIT_JOBS_FAILED, console, csv_list, user_errors
 
 EXTENSIONS = {".md": "markdown", ".markdown": "markdown", ".tex": "latex", ".csv": "csv", ".json": "json",
               ".txt": "terminal", ".html": "html", ".htm": "html"}
@@ -73,7 +74,7 @@ def report_cmd(run_dir, fmt, metric, by, tags, group_depth, output, stats, exclu
     """Tables shaped like the paper's Tables 4–9 and boxplots like its Figures 14–18.
 
     RUN_DIR defaults to the newest run under ./results. With --compare RUN_A RUN_B, a diff
-    table of two runs instead.
+    table of two runs instead. Exit code 3 (after the tables) when some of the run's jobs failed.
     """
     if compare:
         from ..report.compare import compare_runs, render_comparison
@@ -110,6 +111,11 @@ def report_cmd(run_dir, fmt, metric, by, tags, group_depth, output, stats, exclu
     if plots:
         for p in write_boxplots(tables, run_dir, plot_format, by_group=by == "group"):
             click.echo(f"boxplot: {p}")
+    n_failed = int((df["status"] == "failed").sum()) if "status" in df.columns else 0
+    if n_failed:
+        click.echo(f"{n_failed} of {len(df)} jobs of {run_dir} failed (see the `error` column of metrics.csv)",
+                   err=True)
+        sys.exit(EXIT_JOBS_FAILED)
 
 
 def _summaries(tables, exclude_seen):

@@ -8,12 +8,13 @@ from pathlib import Path
 import click
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+from ..core.metrics import METRICS
 from ..report.render import rich_tables
 from ..report.tables import build_tables
-from ..runner.api import load_params_file, run
+from ..runner.api import RunInterrupted, load_params_file, run
 from ..runner.executors import EXECUTORS
 from ..runner.plan import parse_set_options
-from .common import EXIT_JOBS_FAILED, command_line, console, csv_list, err_console, user_errors
+from .common import EXIT_INTERRUPTED, EXIT_JOBS_FAILED, command_line, console, csv_list, err_console, user_errors
 
 
 @click.command("run")
@@ -31,7 +32,8 @@ from .common import EXIT_JOBS_FAILED, command_line, console, csv_list, err_conso
 @click.option("--save-estimates", is_flag=True, help="Also write per-sample quaternions (compressed .npz).")
 @click.option("--timeout", type=float, default=None, help="Seconds per job before it is marked failed.")
 @click.option("--resume", type=click.Path(file_okay=False, exists=True), default=None, help="Finish an interrupted run directory.")
-@click.option("--metric", default="inclination", show_default=True, help="Metric of the printed table.")
+@click.option("--metric", type=click.Choice(list(METRICS)), default="inclination", show_default=True,
+              help="Metric of the printed table.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no table.")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None, help="Write one JSON line per finished job.")
 @user_errors
@@ -39,7 +41,9 @@ def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, exe
             save_estimates, timeout, resume, metric, quiet, log_path) -> None:
     """Run every estimator on every selected trial and print the per-trial error table.
 
-    Exit code 0 when all jobs succeeded, 3 when any job failed (the rest still ran).
+    Exit code 0 when all jobs succeeded, 3 when any job failed (the rest still ran); stopped
+    before the end (finished jobs kept, resumable): 130 on SIGINT, 143 on SIGTERM, 4 when the
+    Dask scheduler was lost or no worker connected within --timeout.
     """
     if resume is None and not (estimators and datasets):
         raise click.UsageError("--estimators and --datasets are required (or --resume RUN_DIR)")
@@ -68,6 +72,12 @@ def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, exe
                  executor=executor, jobs=jobs, scheduler=scheduler, cache=not no_cache,
                  save_estimates=save_estimates, timeout=timeout, out=out, resume=resume,
                  command=command_line(click.get_current_context()), progress=on_progress, log=log)
+    except RunInterrupted as exc:
+        progress.stop()
+        err_console.print(f"[bold yellow]interrupted:[/] {exc.reason}: {exc.done} of {exc.total} jobs finished "
+                          f"and kept in {exc.run_dir}", highlight=False, soft_wrap=True)
+        err_console.print(f"resume with: {exc.resume_command}", highlight=False, soft_wrap=True)
+        sys.exit(128 + exc.signum if exc.signum else EXIT_INTERRUPTED)
     finally:
         progress.stop()
         if log_fh:

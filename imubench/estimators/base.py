@@ -11,6 +11,7 @@ tags, never on class names.
 from __future__ import annotations
 
 import inspect
+import math
 from dataclasses import asdict, dataclass
 from typing import Any, Callable, ClassVar, Mapping, Sequence
 
@@ -22,7 +23,7 @@ from ..core.registry import Registry
 from ..core.trial import Sensors, Trial
 
 __all__ = [
-    "Estimator", "EstimatorTags", "EstimatorInputError", "UnknownNameError",
+    "Estimator", "EstimatorTags", "EstimatorInputError", "UnknownNameError", "Param",
     "register_estimator", "get_estimator", "estimator_class", "list_estimators", "canonical_name",
 ]
 
@@ -53,6 +54,93 @@ class EstimatorTags:
         return asdict(self)
 
 
+_KINDS = ("float", "int", "bool", "str", "quat")
+_TRUE, _FALSE = ("true", "yes", "on"), ("false", "no", "off")
+
+
+@dataclass(frozen=True)
+class Param:
+    """The declared type and range of one estimator parameter (read by validation, help and tune).
+
+    kind: ``"float"``, ``"int"``, ``"bool"``, ``"str"`` or ``"quat"`` (4 finite numbers
+    ``w, x, y, z``, not all zero). low/high: inclusive bounds of a number (``low_open``/
+    ``high_open`` exclude them). choices: the allowed values of a string. none_ok: ``None``
+    is allowed too (meaning given in ``param_help``).
+    """
+
+    kind: str
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    choices: tuple[str, ...] = ()
+    none_ok: bool = False
+
+    def __post_init__(self) -> None:
+        if self.kind not in _KINDS:
+            raise ValueError(f"Param kind must be one of {', '.join(_KINDS)}, got {self.kind!r}")
+
+    def describe(self) -> str:
+        """``"float > 0"``, ``"int in [1, 100]"``, ``"one of 'numba', 'filterpy'"``, … (for messages and help)."""
+        if self.choices:
+            text = "one of " + ", ".join(map(repr, self.choices))
+        elif self.kind == "quat":
+            text = "4 numbers w,x,y,z"
+        else:
+            text = self.kind
+            lo = None if self.low is None else f"{'>' if self.low_open else '>='} {self.low:g}"
+            hi = None if self.high is None else f"{'<' if self.high_open else '<='} {self.high:g}"
+            if lo and hi and not self.low_open and not self.high_open:
+                text += f" in [{self.low:g}, {self.high:g}]"
+            elif lo or hi:
+                text += " " + " and ".join(x for x in (lo, hi) if x)
+        return text + (" or None" if self.none_ok else "")
+
+    def coerce(self, value: Any) -> Any:
+        """The value in its canonical form (int -> float for a float, a list -> tuple of floats for a
+        quaternion); raises ``ValueError`` with the expected type and range if it does not fit."""
+        if value is None and self.none_ok:
+            return None
+        bad = ValueError(f"expected {self.describe()}, got {value!r}")
+        if self.kind == "bool":
+            if isinstance(value, (bool, np.bool_)):
+                return bool(value)
+            if isinstance(value, int) and value in (0, 1):
+                return bool(value)
+            word = value.strip().lower() if isinstance(value, str) else None
+            if word in _TRUE or word in _FALSE:
+                return word in _TRUE
+            raise bad
+        if self.kind == "str":
+            if not isinstance(value, str) or (self.choices and value not in self.choices):
+                raise bad
+            return value
+        if self.kind == "quat":
+            if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 4:
+                raise bad
+            if not all(isinstance(x, (int, float, np.number)) and not isinstance(x, bool) for x in value):
+                raise bad
+            q = tuple(float(x) for x in value)
+            if not all(math.isfinite(x) for x in q) or not any(q):
+                raise bad
+            return q
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
+            raise bad
+        if self.kind == "int":
+            if not float(value).is_integer():
+                raise bad
+            value = int(value)
+        else:
+            value = float(value)
+            if not math.isfinite(value):
+                raise bad
+        if self.low is not None and (value < self.low or (self.low_open and value == self.low)):
+            raise bad
+        if self.high is not None and (value > self.high or (self.high_open and value == self.high)):
+            raise bad
+        return value
+
+
 class Estimator:
     """Base class of every estimator. Subclasses set ``name``, ``tags``, ``param_help`` and
     implement ``_estimate``; parameters are the keyword arguments of ``__init__``."""
@@ -61,6 +149,8 @@ class Estimator:
     tags: ClassVar[EstimatorTags] = EstimatorTags()
     #: one line per parameter: meaning and unit
     param_help: ClassVar[dict[str, str]] = {}
+    #: the type and range of each parameter, checked before any job runs
+    param_spec: ClassVar[dict[str, Param]] = {}
     #: how default parameters were chosen (shown in reports)
     tuning: ClassVar[str] = "library defaults"
 
@@ -81,6 +171,32 @@ class Estimator:
             raise UsageError(f"estimator '{label or cls.name}' has no {what} {', '.join(map(repr, unknown))}; "
                              f"parameters: {', '.join(valid) or 'none'}")
 
+    @classmethod
+    def check_param_values(cls, params: Mapping[str, Any]) -> tuple[dict[str, Any], list[str]]:
+        """Coerce ``params`` through ``param_spec``: (the canonical values, one message per bad value).
+
+        An undeclared parameter (an estimator from a plugin without ``param_spec``) passes as given,
+        a list made a tuple so the setting stays hashable.
+        """
+        out, problems = {}, []
+        for k, v in params.items():
+            spec = cls.param_spec.get(k)
+            if spec is None:
+                out[k] = tuple(v) if isinstance(v, list) else v
+                continue
+            try:
+                out[k] = spec.coerce(v)
+            except ValueError as exc:
+                problems.append(f"{k}: {exc}")
+        return out, problems
+
+    def _check_values(self, params: Mapping[str, Any]) -> None:
+        """Raise ``ValueError`` naming every value of ``params`` outside its ``param_spec`` (so native
+        code, which may abort the process on a bad value, never sees one)."""
+        _, problems = self.check_param_values(params)
+        if problems:
+            raise ValueError(f"estimator '{self.name}': " + "; ".join(problems))
+
     def get_params(self) -> dict[str, Any]:
         """Current parameters (the ``__init__`` arguments), JSON-friendly."""
         return {k: getattr(self, k) for k in self.param_defaults()}
@@ -100,6 +216,7 @@ class Estimator:
     # -- work -------------------------------------------------------------------------
     def estimate(self, trial: Trial) -> np.ndarray:
         """Attitude for every sample: (N, 4) float64 ``w, x, y, z``, sensor -> earth (ENU)."""
+        self._check_values(self.get_params())
         sensors = trial.sensors()
         if self.tags.uses_mag and sensors.mag is None:
             raise EstimatorInputError(f"estimator '{self.name}' needs a magnetometer, trial {trial.key} has none")
@@ -123,6 +240,7 @@ class Estimator:
         for change in settings:
             self.check_param_names(change, self.name)
             params.append({**self.get_params(), **change})
+            self._check_values(params[-1])
         sensors = []
         for trial in trials:
             if self.tags.uses_mag and trial.mag is None:

@@ -252,8 +252,9 @@ def check_deterministic(est: Estimator) -> None:
 
 
 def check_params(est: Estimator) -> None:
-    """Parameters are recordable: JSON-serialisable, documented in ``param_help``, and a clone
-    from ``get_params()`` has the same parameters."""
+    """Parameters are recordable: JSON-serialisable, documented in ``param_help``, declared in
+    ``param_spec`` with the defaults inside their range, and a clone from ``get_params()`` has the
+    same parameters."""
     params = est.get_params()
     try:
         json.dumps(params)
@@ -261,6 +262,10 @@ def check_params(est: Estimator) -> None:
         raise AssertionError(f"get_params() is not JSON-serialisable: {exc}") from None
     missing = set(params) - set(type(est).param_help)
     assert not missing, f"param_help does not document: {', '.join(sorted(missing))}"
+    undeclared = set(params) - set(type(est).param_spec)
+    assert not undeclared, f"param_spec does not declare the type and range of: {', '.join(sorted(undeclared))}"
+    _, problems = type(est).check_param_values(params)
+    assert not problems, f"defaults outside their declared range: {'; '.join(problems)}"
     assert est.clone().get_params() == params, "clone() does not reproduce get_params()"
     assert isinstance(est.tags, EstimatorTags), f"tags is {type(est.tags).__name__}, not EstimatorTags"
     assert est.tags.causal or est.tags.lookahead_samples >= 0

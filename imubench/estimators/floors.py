@@ -6,7 +6,7 @@ import numpy as np
 from ..core import quat as Q
 from ..core.quat import UP, tilt_from_acc
 from ..core.trial import Sensors
-from .base import Estimator, EstimatorTags, register_estimator
+from .base import Estimator, EstimatorTags, Param, register_estimator
 
 
 @register_estimator("gyro")
@@ -15,6 +15,7 @@ class GyroIntegration(Estimator):
 
     tags = EstimatorTags(family="baseline")
     param_help = {"init_samples": "samples of accelerometer averaged for the initial tilt"}
+    param_spec = {"init_samples": Param("int", 1)}
     tuning = "no gains"
 
     def __init__(self, init_samples: int = 1):

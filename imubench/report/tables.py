@@ -253,10 +253,15 @@ def build_tables(df: pd.DataFrame, metric: str = "inclination", by: str = "trial
         info = {}
         for c in cols:
             rows_c = sub[sub["estimator"] == c]
-            first = rows_c.iloc[0]
-            info[c] = {k: _plain(first[k]) for k in ("estimator_name", "family", "uses_mag", "estimates_heading",
-                                                     "causal", "lookahead_samples", "tuning", "params")
-                       if k in first.index}
+            # each from the first row that has it: a job that failed before its estimator was
+            # built (a trial that did not load, a lost worker) has no tags
+            info[c] = {}
+            for k in ("estimator_name", "family", "uses_mag", "estimates_heading", "causal", "lookahead_samples",
+                      "tuning", "params"):
+                if k in rows_c.columns:
+                    known = rows_c[k].dropna()
+                    if len(known):
+                        info[c][k] = _plain(known.iloc[0])
             if "fs" in rows_c:
                 info[c]["fs_values"] = sorted({round(float(f), 3) for f in rows_c["fs"].dropna()})
         labels, members, group_of = _rows(trials, trial_tags, by, tags, group_depth)

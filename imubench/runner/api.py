@@ -7,8 +7,12 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
+import shlex
+import signal
 import sys
+import threading
 import time
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -19,13 +23,58 @@ from ..core.errors import UsageError
 from ..datasets.base import get_dataset
 from ..estimators.base import estimator_class
 from .execute import cached_row, failed_row
-from .executors import EXECUTORS, default_jobs, execute
+from .executors import EXECUTORS, ExecutorLost, default_jobs, execute
 from .plan import EstimatorSpec, Job, parse_estimator_list, plan_jobs
 from .provenance import environment
 from .rundir import ESTIMATES, estimate_path, order_columns, read_manifest, write_jobs, write_manifest, write_metrics
 from .store import ResultCache, default_cache_dir
 
-__all__ = ["RunConfig", "run", "run_config", "load_params_file"]
+__all__ = ["RunConfig", "RunInterrupted", "run", "run_config", "load_params_file"]
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """The run stopped before every job finished (SIGINT, SIGTERM, the Dask scheduler lost, no
+    workers within ``--timeout``); finished rows are written, the manifest says ``interrupted``
+    and ``imubench run --resume run_dir`` finishes it."""
+
+    def __init__(self, run_dir: Path, reason: str, done: int, total: int, signum: int | None = None):
+        super().__init__(reason)
+        self.run_dir, self.reason, self.done, self.total, self.signum = run_dir, reason, done, total, signum
+
+    @property
+    def resume_command(self) -> str:
+        return f"imubench run --resume {shlex.quote(str(self.run_dir))}"
+
+    def __str__(self) -> str:
+        return (f"run interrupted ({self.reason}): {self.done} of {self.total} jobs finished and kept in "
+                f"{self.run_dir}; finish it with: {self.resume_command}")
+
+
+class _Signalled(KeyboardInterrupt):
+    """SIGTERM (or SIGINT) arrived: raised in the main thread by the handler of :func:`_stop_on_signals`."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@contextmanager
+def _stop_on_signals():
+    """Turn SIGTERM and SIGINT into :class:`_Signalled` while jobs run (main thread only), so the
+    executor stops its workers and the run is marked interrupted."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise _Signalled(signum)
+
+    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
 
 @dataclass
 class RunConfig:
@@ -172,14 +221,25 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
             progress(len(rows), len(jobs), sum(r["status"] == "failed" for r in rows.values()))
 
     report(list(rows.values()))
+    stream = execute(config.executor, list(groups.values()), context, jobs=config.jobs,
+                     scheduler=config.scheduler, timeout=config.timeout)
     try:
-        for group_rows in execute(config.executor, list(groups.values()), context, jobs=config.jobs,
-                                  scheduler=config.scheduler):
-            report(group_rows)
-    except KeyboardInterrupt:
-        manifest.update(status="interrupted", jobs_done=len(rows))
+        with _stop_on_signals():
+            for group_rows in stream:
+                report(group_rows)
+    except (KeyboardInterrupt, ExecutorLost) as exc:
+        stream.close()  # stops the workers
+        signum = getattr(exc, "signum", signal.SIGINT if isinstance(exc, KeyboardInterrupt) else None)
+        reason = signal.Signals(signum).name if signum else str(exc)
+        kept = [rows[j.job_id] for j in jobs if j.job_id in rows]
+        if kept:
+            write_metrics(run_dir, order_columns(pd.DataFrame(kept)))
+        manifest.update(status="interrupted", interrupted_by=reason, jobs_done=len(kept),
+                        finished=_dt.datetime.now().isoformat(timespec="seconds"))
         write_manifest(run_dir, manifest)
-        raise
+        raise RunInterrupted(run_dir, reason, len(kept), len(jobs), signum) from None
+    finally:
+        stream.close()
     for job in jobs:  # a worker that died takes its jobs with it: never lose a row silently
         if job.job_id not in rows:
             rows[job.job_id] = failed_row(job, "no result returned by the executor (worker lost)")
@@ -213,13 +273,18 @@ def run(estimators: list[str] | str, datasets: list[str] | str, trials: str | No
         manifest = read_manifest(resume)
         config = RunConfig(**manifest["config"])
         resumed_with = kwargs.pop("command", None) or sys.argv
-        return run_config(config, out=resume, command=manifest.get("command"),
+        return run_config(config, out=_absolute(resume), command=manifest.get("command"),
                           resumed=list(manifest.get("resumed", [])) + [resumed_with], **kwargs)
     config = RunConfig(
         estimators=parse_estimator_list(estimators),
         datasets=[d for d in (datasets.split(",") if isinstance(datasets, str) else datasets) if d.strip()],
-        trials=trials, data_root=str(data_root) if data_root else None, params=params or {},
+        trials=trials, data_root=_absolute(data_root), params=params or {},
         executor=executor, jobs=jobs or (default_jobs() if executor != "serial" else 1), scheduler=scheduler,
-        cache=cache, cache_dir=str(cache_dir) if cache_dir else None, save_estimates=save_estimates,
+        cache=cache, cache_dir=_absolute(cache_dir), save_estimates=save_estimates,
         timeout=timeout, transforms=[list(c) for c in transforms or []])
-    return run_config(config, out=out, results_dir=results_dir, **kwargs)
+    return run_config(config, out=_absolute(out), results_dir=Path(results_dir).resolve(), **kwargs)
+
+
+def _absolute(path: str | Path | None) -> str | None:
+    """An absolute path, resolved here: a worker (a Dask worker elsewhere) has another working directory."""
+    return str(Path(path).expanduser().resolve()) if path else None

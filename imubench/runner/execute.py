@@ -9,6 +9,7 @@ import json
 import math
 import os
 import signal
+import sys
 import threading
 import time
 import traceback
@@ -116,18 +117,19 @@ def cached_row(job: Job, cache: ResultCache, fingerprint: str) -> dict[str, Any]
 
 def _run_one(job: Job, trial: Trial, fingerprint: str, cache: ResultCache | None,
              estimates_dir: Path | None) -> dict[str, Any]:
-    est = get_estimator(job.estimator.name, **job.estimator.param_dict)
-    tags = est.tags
-    seen = getattr(est, "seen_trials", None)
-    result: dict[str, Any] = {
-        "family": tags.family, "uses_mag": tags.uses_mag, "estimates_heading": tags.estimates_heading,
-        "causal": tags.causal, "lookahead_samples": tags.lookahead_samples, "tuning": est.tuning,
-        "heading_valid": trial.heading_valid, "n_samples": trial.n, "fs": trial.fs,
-        "trial_tags": ",".join(trial.tags),
-        "seen_in_training": bool(callable(seen) and f"{trial.dataset}/{trial.name}" in seen()),
-    }
+    """One job, isolated: whatever fails (constructing the estimator, loading its checkpoint,
+    estimating, checking, scoring) fails this row alone, with the reason."""
+    result: dict[str, Any] = {"heading_valid": trial.heading_valid, "n_samples": trial.n, "fs": trial.fs,
+                              "trial_tags": ",".join(trial.tags)}
     t0 = time.perf_counter()
+    est = None
     try:
+        est = get_estimator(job.estimator.name, **job.estimator.param_dict)
+        tags = est.tags
+        result.update({"family": tags.family, "uses_mag": tags.uses_mag, "estimates_heading": tags.estimates_heading,
+                       "causal": tags.causal, "lookahead_samples": tags.lookahead_samples, "tuning": est.tuning})
+        seen = getattr(est, "seen_trials", None)
+        result["seen_in_training"] = bool(callable(seen) and f"{trial.dataset}/{trial.name}" in seen())
         with _time_limit(job.timeout_s):
             q = est.estimate(trial)
         duration = time.perf_counter() - t0
@@ -149,9 +151,23 @@ def _run_one(job: Job, trial: Trial, fingerprint: str, cache: ResultCache | None
             reason += " | " + traceback.format_exc(limit=3).strip().splitlines()[-2].strip()
         result.update({"status": "failed", "error": reason, "duration_s": time.perf_counter() - t0,
                        **{m: math.nan for m in METRICS}})
-    if cache is not None and result["status"] == "ok":
-        cache.put(cache_key(job, est, fingerprint), result)
+    if cache is not None and est is not None and result["status"] == "ok":
+        try:
+            cache.put(cache_key(job, est, fingerprint), result)
+        except Exception as exc:  # noqa: BLE001 - a cache that cannot be written never fails a computed job
+            _warn_once("cache", f"imubench: result cache not written ({type(exc).__name__}: {exc}); "
+                                "going on without caching")
     return {**_base_row(job), **result, "cached": False}
+
+
+_WARNED: set[str] = set()
+
+
+def _warn_once(topic: str, message: str) -> None:
+    """Print ``message`` to stderr the first time ``topic`` comes up in this process."""
+    if topic not in _WARNED:
+        _WARNED.add(topic)
+        print(message, file=sys.stderr, flush=True)
 
 
 def run_jobs(jobs: list[Job], context: dict[str, Any]) -> list[dict[str, Any]]:

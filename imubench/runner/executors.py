@@ -11,15 +11,18 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import sys
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 from typing import Any, Callable, Iterator
 
 from ..core.errors import UsageError
 from .execute import failed_row, run_jobs
 from .plan import Job
 
-__all__ = ["EXECUTORS", "execute", "default_jobs"]
+__all__ = ["EXECUTORS", "ExecutorLost", "execute", "default_jobs"]
 
 EXECUTORS = ("serial", "process", "dask")
 Rows = list[dict[str, Any]]
@@ -33,13 +36,29 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def _job_text(job: Job) -> str:
+    return f"{job.estimator.label} on {job.trial.key}"
+
+
 def _rows_or_failure(fut: Any, group: list[Job]) -> Rows:
-    """A task's rows; if the worker itself died (crash, killed, lost), every job of the group
-    becomes a failed row with the reason, and the run goes on."""
+    """A task's rows. If the worker died (a native abort, killed, lost), each job of the group
+    is a failed row saying so, naming the job when the group was that job alone; any other
+    exception out of a task is that task's error, not a lost worker."""
     try:
         return fut.result()
     except Exception as exc:  # noqa: BLE001 - BrokenProcessPool, KilledWorker, …
-        return [failed_row(job, f"worker lost: {type(exc).__name__}: {exc}") for job in group]
+        what = f"{type(exc).__name__}: {exc}"
+        if _worker_died(exc):
+            where = f" while running {_job_text(group[0])}" if len(group) == 1 else ""
+            reason = f"worker lost{where} ({what})"
+        else:
+            reason = f"error in the worker: {what}"
+        return [failed_row(job, reason) for job in group]
+
+
+def _worker_died(exc: BaseException) -> bool:
+    """Whether ``exc`` says the process running the task died (not that the task raised)."""
+    return isinstance(exc, BrokenProcessPool) or type(exc).__name__ in ("KilledWorker", "CommClosedError")
 
 
 def _serial(groups: list[list[Job]], context: dict, **_: Any) -> Iterator[Rows]:
@@ -49,8 +68,9 @@ def _serial(groups: list[list[Job]], context: dict, **_: Any) -> Iterator[Rows]:
 
 def _process(groups: list[list[Job]], context: dict, jobs: int | None = None, **_: Any) -> Iterator[Rows]:
     """A spawn-based process pool. If a worker dies (a crash in native code, the OOM killer), the
-    pool breaks and every unfinished task with it: those are retried in a fresh pool, then each
-    in a process of its own, so only the task that really kills its worker ends up failed."""
+    pool breaks and every unfinished task with it: those are retried in a fresh pool, then job by
+    job, each in a process of its own, so only the job that really kills its worker ends up
+    failed ("worker lost while running …"), and the other jobs of its trial get their results."""
     n = min(jobs or default_jobs(), len(groups)) or 1
     pending, attempt = list(groups), 0
     while pending:
@@ -58,28 +78,76 @@ def _process(groups: list[list[Job]], context: dict, jobs: int | None = None, **
             batches = [pending]
             workers = n
         else:
-            batches = [[g] for g in pending]
+            batches = [[[job]] for g in pending for job in g]
             workers = 1
         broken: list[list[Job]] = []
         for batch in batches:
-            with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+            pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+            try:
                 futures = {pool.submit(run_jobs, g, context): g for g in batch}
-                try:
-                    for fut in as_completed(futures):
-                        if isinstance(fut.exception(), BrokenProcessPool) and attempt < 2:
-                            broken.append(futures[fut])
-                        else:
-                            yield _rows_or_failure(fut, futures[fut])
-                except BaseException:
-                    for fut in futures:
-                        fut.cancel()
-                    raise
+                for fut in as_completed(futures):
+                    if isinstance(fut.exception(), BrokenProcessPool) and attempt < 2:
+                        broken.append(futures[fut])
+                    else:
+                        yield _rows_or_failure(fut, futures[fut])
+            except BaseException:
+                _stop_pool(pool)
+                raise
+            pool.shutdown(wait=True)
         pending, attempt = broken, attempt + 1
 
 
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Stop a pool now (an interrupted run): cancel what has not started, kill the workers."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        if proc.is_alive():
+            proc.kill()
+    for proc in procs:
+        proc.join(timeout=5)
+
+
+class ExecutorLost(RuntimeError):
+    """The executor cannot go on (the Dask scheduler is gone, no workers within ``--timeout``);
+    the jobs not yet returned are neither run nor failed: the run stops, resumable."""
+
+
+def _path_problems(paths: dict[str, list[str]]) -> list[str]:
+    """Run on each Dask worker: which of ``{"read": [...], "write": [...]}`` it cannot use, with why."""
+    out = []
+    for mode, items in paths.items():
+        for path in items:
+            p = Path(path)
+            probe = p if p.exists() or mode == "read" else next((a for a in p.parents if a.exists()), p)
+            if not probe.exists():
+                out.append(f"{path}: does not exist on the worker")
+            elif not os.access(probe, (os.R_OK | os.X_OK) if mode == "read" else (os.W_OK | os.X_OK)):
+                out.append(f"{path}: not {'readable' if mode == 'read' else 'writable'} by the worker "
+                           f"(uid {os.getuid()})")
+    return out
+
+
+def _check_worker_paths(client: Any, groups: list[list[Job]], context: dict) -> None:
+    """Refuse to submit when a worker cannot read the data roots or write the cache / estimates."""
+    paths = {"read": sorted({g[0].trial.data_root for g in groups if g and g[0].trial.data_root}),
+             "write": [p for p in (context.get("cache_dir"), context.get("estimates_dir")) if p]}
+    for worker, problems in client.run(_path_problems, paths).items():
+        if problems:
+            raise UsageError(f"Dask worker {worker} cannot use the run's paths: {'; '.join(problems)}")
+
+
+def _n_workers(client: Any) -> int:
+    """Workers the scheduler knows now (an RPC: raises when the scheduler is gone)."""
+    return len(client.nthreads())
+
+
 def _dask(groups: list[list[Job]], context: dict, jobs: int | None = None, scheduler: str | None = None,
-          **_: Any) -> Iterator[Rows]:
-    from dask.distributed import Client, LocalCluster, as_completed as dask_completed
+          timeout: float | None = None, poll_s: float = 1.0, **_: Any) -> Iterator[Rows]:
+    """Tasks on a Dask cluster. With no worker connected it says so ("waiting for workers (0
+    connected) since …") and, with ``timeout``, gives up after that long; a lost scheduler raises
+    :class:`ExecutorLost` (the rows already returned stay, the run is resumable)."""
+    from dask.distributed import Client, LocalCluster, wait
 
     cluster = None
     if scheduler:
@@ -88,15 +156,52 @@ def _dask(groups: list[list[Job]], context: dict, jobs: int | None = None, sched
         cluster = LocalCluster(n_workers=jobs or default_jobs(), threads_per_worker=1, processes=True,
                                host="127.0.0.1", dashboard_address=None)
         client = Client(cluster)
+    futures: list[Any] = []
     try:
+        _check_worker_paths(client, groups, context)
         futures = client.map(run_jobs, groups, context=context, pure=False)
         owner = {f.key: g for f, g in zip(futures, groups)}
-        for fut in dask_completed(futures):
-            yield _rows_or_failure(fut, owner[fut.key])
+        pending, idle_since = set(futures), None
+        while pending:
+            try:
+                wait(list(pending), timeout=poll_s, return_when="FIRST_COMPLETED")
+            except Exception:  # noqa: BLE001 - TimeoutError (nothing finished yet), cancelled futures: below
+                pass
+            done = {f for f in pending if f.status != "pending"}
+            pending -= done
+            cancelled = False
+            for fut in done:
+                if fut.status == "cancelled":  # the scheduler dropped it: lost, not failed
+                    cancelled = True
+                else:
+                    yield _rows_or_failure(fut, owner[fut.key])
+            if cancelled:
+                raise ExecutorLost("scheduler lost (the connection closed and unfinished tasks were dropped)")
+            if not pending:
+                break
+            try:
+                n = _n_workers(client)
+            except Exception as exc:  # noqa: BLE001 - OSError, CommClosedError, TimeoutError, …
+                raise ExecutorLost(f"scheduler lost ({type(exc).__name__}: {exc})") from None
+            if n:
+                idle_since = None
+                continue
+            if idle_since is None:
+                idle_since = time.time()
+                stamp = time.strftime("%H:%M:%S", time.localtime(idle_since))
+                print(f"imubench: waiting for workers (0 connected) since {stamp}; {len(pending)} tasks pending"
+                      + (f", giving up after --timeout {timeout:g} s" if timeout else ""), file=sys.stderr, flush=True)
+            elif timeout and time.time() - idle_since > timeout:
+                raise ExecutorLost(f"no Dask worker connected for {timeout:g} s (--timeout)")
     finally:
-        client.close()
+        if futures and client.status == "running":
+            try:
+                client.cancel(futures)
+            except Exception:  # noqa: BLE001 - the scheduler may be gone already
+                pass
+        client.close(timeout=5)
         if cluster is not None:
-            cluster.close()
+            cluster.close(timeout=5)
 
 
 _IMPL: dict[str, Callable[..., Iterator[Rows]]] = {"serial": _serial, "process": _process, "dask": _dask}

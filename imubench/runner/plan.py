@@ -12,7 +12,7 @@ from ..datasets.base import get_dataset, parse_dataset_spec
 from ..estimators.base import estimator_class
 
 __all__ = ["EstimatorSpec", "TrialRef", "Job", "parse_estimator_list", "parse_set_options", "plan_jobs",
-           "params_label"]
+           "params_label", "validate_settings"]
 
 
 def params_label(name: str, params: dict[str, Any], defaults: dict[str, Any]) -> str:
@@ -119,6 +119,30 @@ def parse_estimator_list(text: str | list[str]) -> list[str]:
     return [canonical_name(s) for s in items if s.strip()]
 
 
+def validate_settings(estimators: list[str | EstimatorSpec],
+                      params: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Check every parameter value of the run against its estimator's ``param_spec`` (names are
+    checked by :meth:`EstimatorSpec.make`); returns ``params`` coerced (``1`` -> ``1.0`` for a float,
+    a list -> a tuple for a quaternion). One :class:`UsageError` lists every bad value."""
+    out, problems = dict(params), []
+    for e in estimators:
+        if isinstance(e, EstimatorSpec):
+            name, given = e.name, e.param_dict
+        else:
+            name = canonical_name(e)
+            given = params.get(name) or {}
+        cls = estimator_class(name)
+        known = {k: v for k, v in given.items() if k in cls.param_defaults()}
+        values, bad = cls.check_param_values(known)
+        problems.extend(f"{name}.{b}" for b in bad)
+        if not isinstance(e, EstimatorSpec) and name in params:
+            out[name] = {**given, **values}
+    if problems:
+        what = "a bad parameter value" if len(problems) == 1 else f"{len(problems)} bad parameter values"
+        raise UsageError(f"{what}: " + "; ".join(problems))
+    return out
+
+
 def plan_jobs(estimators: list[str | EstimatorSpec], datasets: list[str], trials: str | None = None,
               data_root: str | None = None, params: dict[str, dict[str, Any]] | None = None,
               timeout_s: float | None = None, save_estimates: bool = False,
@@ -130,7 +154,7 @@ def plan_jobs(estimators: list[str | EstimatorSpec], datasets: list[str], trials
     a list of transform chains (see :mod:`imubench.transforms`); every trial is run once
     per chain (``()`` = the recording as it is).
     """
-    params = {canonical_name(k): v for k, v in (params or {}).items()}
+    params = validate_settings(estimators, {canonical_name(k): v for k, v in (params or {}).items()})
     specs = []
     for e in estimators:
         if isinstance(e, EstimatorSpec):

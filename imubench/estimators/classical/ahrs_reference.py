@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...core.trial import Sensors
-from ..base import Estimator, EstimatorTags, register_estimator
+from ..base import Estimator, EstimatorTags, Param, register_estimator
 from . import conventions as C
 
 __all__ = ["AhrsComplementary"]
@@ -21,6 +21,7 @@ class AhrsComplementary(Estimator):
 
     tags = EstimatorTags(family="classical")
     param_help = {"gain": "weight of the gyro-propagated angles per sample, in [0, 1] (ahrs default 0.9)"}
+    param_spec = {"gain": Param("float", 0.0, 1.0)}
     tuning = "ahrs defaults (gain = 0.9)"
     #: checks this estimator is known to fail, with the reason (see imubench.estimators.checks)
     expected_failed_checks = {

@@ -35,7 +35,7 @@ import numba
 import numpy as np
 
 from ...core.trial import Sensors
-from ..base import EstimatorTags, register_estimator
+from ..base import EstimatorTags, Param, register_estimator
 from ._common import CompiledFilter, exp_half_step, initial_attitude, sample_periods
 
 __all__ = ["EKF", "EKF9D", "ekf_kernel", "ekf_filterpy", "P0_QUAT_SIGMA", "BACKENDS"]
@@ -383,6 +383,11 @@ _EKF_HELP = {
     "backend": "'numba' (compiled twin, default) or 'filterpy' (ExtendedKalmanFilter, slow)",
     "q0": "initial attitude w,x,y,z sensor -> ENU, or None: from the first sample",
 }
+_EKF_SPEC = {
+    "gyr_noise": Param("float", 0.0, low_open=True), "bias_noise": Param("float", 0.0),
+    "acc_noise": Param("float", 0.0, low_open=True), "bias_sigma0": Param("float", 0.0),
+    "backend": Param("str", choices=BACKENDS), "q0": Param("quat", none_ok=True),
+}
 _EKF_DEFAULTS = dict(gyr_noise=0.001, bias_noise=1e-4, acc_noise=1.0, mag_noise=1.0, bias_sigma0=0.001)
 
 
@@ -393,6 +398,7 @@ class EKF(CompiledFilter):
 
     tags = EstimatorTags(family="classical")
     param_help = dict(_EKF_HELP)
+    param_spec = dict(_EKF_SPEC)
     tuning = "chosen on imubench's synthetic and conformance trials (no real data)"
     kernel = staticmethod(ekf_kernel)
 
@@ -440,6 +446,7 @@ class EKF9D(EKF):
 
     tags = EstimatorTags(family="classical", uses_mag=True, estimates_heading=True)
     param_help = {**_EKF_HELP, "mag_noise": "magnetometer noise incl. disturbances, µT (std per axis)"}
+    param_spec = {**_EKF_SPEC, "mag_noise": Param("float", 0.0, low_open=True)}
     use_mag = True
 
     def __init__(self, gyr_noise: float = 0.001, bias_noise: float = 1e-4, acc_noise: float = 1.0,

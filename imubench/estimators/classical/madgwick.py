@@ -22,7 +22,7 @@ import math
 
 import numba
 
-from ..base import EstimatorTags, register_estimator
+from ..base import EstimatorTags, Param, register_estimator
 from ._common import CompiledFilter, as_bool
 
 __all__ = ["Madgwick", "Madgwick9D", "madgwick_kernel"]
@@ -131,6 +131,7 @@ _MADGWICK_HELP = {
     "beta": "gradient-descent gain β, rad/s (rate at which the correction rotates the estimate)",
     "q0": "initial attitude w,x,y,z sensor -> ENU, or None: from the first sample",
 }
+_MADGWICK_SPEC = {"beta": Param("float", 0.0), "q0": Param("quat", none_ok=True)}
 
 
 @register_estimator("madgwick")
@@ -139,6 +140,7 @@ class Madgwick(CompiledFilter):
 
     tags = EstimatorTags(family="classical")
     param_help = dict(_MADGWICK_HELP)
+    param_spec = dict(_MADGWICK_SPEC)
     tuning = "reference defaults (β = 0.1 rad/s, Madgwick's C code)"
     kernel = staticmethod(madgwick_kernel)
 
@@ -158,6 +160,7 @@ class Madgwick9D(CompiledFilter):
     param_help = {**_MADGWICK_HELP,
                   "legacy_c": "reproduce the factor-2 error of Madgwick's C code in the magnetic "
                               "reference (BROAD's published numbers); off = the corrected filter"}
+    param_spec = {**_MADGWICK_SPEC, "legacy_c": Param("bool")}
     tuning = "reference defaults (β = 0.1 rad/s, Madgwick's C code)"
     kernel = staticmethod(madgwick_kernel)
     use_mag = True

@@ -18,7 +18,7 @@ import math
 
 import numba
 
-from ..base import EstimatorTags, register_estimator
+from ..base import EstimatorTags, Param, register_estimator
 from ._common import CompiledFilter
 
 __all__ = ["Mahony", "Mahony9D", "mahony_kernel"]
@@ -109,6 +109,7 @@ _MAHONY_HELP = {
     "ki": "integral gain K_i, 1/s² (gyroscope-bias estimation; 0 disables it)",
     "q0": "initial attitude w,x,y,z sensor -> ENU, or None: from the first sample",
 }
+_MAHONY_SPEC = {"kp": Param("float", 0.0), "ki": Param("float", 0.0), "q0": Param("quat", none_ok=True)}
 
 
 @register_estimator("mahony")
@@ -117,6 +118,7 @@ class Mahony(CompiledFilter):
 
     tags = EstimatorTags(family="classical")
     param_help = dict(_MAHONY_HELP)
+    param_spec = dict(_MAHONY_SPEC)
     tuning = "reference defaults (K_p = 0.5 1/s, K_i = 0, Madgwick's C code of Mahony's filter)"
     kernel = staticmethod(mahony_kernel)
 

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from ...core.trial import Sensors
-from ..base import Estimator, EstimatorTags, register_estimator
+from ..base import Estimator, EstimatorTags, Param, register_estimator
 from . import conventions as C
 from ._common import as_bool
 
@@ -26,6 +26,10 @@ _HELP9 = {
     "tau_mag": "time constant of the magnetometer (heading) correction, s",
     "mag_dist_rejection": "magnetic disturbance detection and rejection",
 }
+# VQF asserts tau > 0 in native code (a worker abort), so tau_acc <= 0 is refused before it
+_SPEC = {"tau_acc": Param("float", 0.0, low_open=True), "motion_bias_est": Param("bool"),
+         "rest_bias_est": Param("bool")}
+_SPEC9 = {**_SPEC, "tau_mag": Param("float"), "mag_dist_rejection": Param("bool")}
 
 
 class _VQFBase(Estimator):
@@ -50,6 +54,7 @@ class VQF6D(_VQFBase):
 
     tags = EstimatorTags(family="classical")
     param_help = dict(_HELP)
+    param_spec = dict(_SPEC)
 
     def __init__(self, tau_acc: float = 3.0, motion_bias_est: bool = True, rest_bias_est: bool = True):
         self.tau_acc = tau_acc
@@ -63,6 +68,7 @@ class VQF9D(_VQFBase):
 
     tags = EstimatorTags(family="classical", uses_mag=True, estimates_heading=True)
     param_help = dict(_HELP9)
+    param_spec = dict(_SPEC9)
 
     def __init__(self, tau_acc: float = 3.0, tau_mag: float = 9.0, motion_bias_est: bool = True,
                  rest_bias_est: bool = True, mag_dist_rejection: bool = True):

@@ -23,7 +23,7 @@ import torch
 
 from ...core import quat as Q
 from ...core.trial import Sensors
-from ..base import Estimator, EstimatorTags
+from ..base import Estimator, EstimatorTags, Param
 from .checkpoint import CheckpointError, load_checkpoint
 from .windows import interpolate_strided, pad_edges, strided_targets, window_split, window_view
 
@@ -139,6 +139,8 @@ class _WindowEstimator(_LearnedBase):
         "device": "'auto' (CUDA if available), 'cpu' or 'cuda[:i]'",
         "batch_size": "windows per forward pass",
     }
+    param_spec = {"weights": Param("str"), "stride": Param("int", 1), "device": Param("str"),
+                  "batch_size": Param("int", 1)}
 
     def __init__(self, weights: str = SHIPPED, stride: int = 2, device: str = "auto", batch_size: int = 2048):
         self.weights = weights
@@ -205,6 +207,7 @@ class GRUEstimator(_LearnedBase):
         "device": "'auto' (CUDA if available), 'cpu' or 'cuda[:i]'",
         "chunk": "samples per forward call (the state carries over; results do not depend on it)",
     }
+    param_spec = {"weights": Param("str"), "device": Param("str"), "chunk": Param("int", 1)}
 
     def __init__(self, weights: str = SHIPPED, device: str = "auto", chunk: int = 20000):
         self.weights = weights
@@ -258,6 +261,7 @@ class GatedCFEstimator(_LearnedBase):
     arch = "grucf"
     tags = EstimatorTags(family="learned", causal=True, lookahead_samples=0, trainable=True, estimates_heading=False)
     param_help = {"weights": "checkpoint file, or 'shipped' for the package's weights"}
+    param_spec = {"weights": Param("str")}
     device = "cpu"
 
     def __init__(self, weights: str = SHIPPED):
@@ -300,6 +304,7 @@ class RIANNEstimator(Estimator):
 
     tags = EstimatorTags(family="learned", causal=True, lookahead_samples=0, trainable=False, estimates_heading=False)
     param_help = {"onnx_path": "RIANN ONNX file; default: riann.onnx inside the installed riann package"}
+    param_spec = {"onnx_path": Param("str", none_ok=True)}
     tuning = "pretrained weights of the riann package (0.2.0), no parameters"
     SEEN: ClassVar[TrialKeySet] = TrialKeySet({"broad/*"})
 
