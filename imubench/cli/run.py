@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import click
+from click.core import ParameterSource
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from ..core.metrics import METRICS
@@ -31,7 +32,8 @@ from .common import EXIT_INTERRUPTED, EXIT_JOBS_FAILED, command_line, console, c
 @click.option("--no-cache", is_flag=True, help="Recompute every job (the result cache is used by default).")
 @click.option("--save-estimates", is_flag=True, help="Also write per-sample quaternions (compressed .npz).")
 @click.option("--timeout", type=float, default=None, help="Seconds per job before it is marked failed.")
-@click.option("--resume", type=click.Path(file_okay=False, exists=True), default=None, help="Finish an interrupted run directory.")
+@click.option("--resume", type=click.Path(file_okay=False, exists=True), default=None,
+              help="Finish an interrupted run directory (--executor, --jobs, --scheduler may move it to other workers).")
 @click.option("--metric", type=click.Choice(list(METRICS)), default="inclination", show_default=True,
               help="Metric of the printed table.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no table.")
@@ -68,6 +70,8 @@ def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, exe
         progress.update(task, completed=done, total=total, failed=failed)
 
     try:
+        if click.get_current_context().get_parameter_source("executor") is ParameterSource.DEFAULT:
+            executor = None  # a resumed run keeps its own executor unless one is given
         df = run(estimators or [], datasets or [], trials=trials, data_root=data_root, params=params,
                  executor=executor, jobs=jobs, scheduler=scheduler, cache=not no_cache,
                  save_estimates=save_estimates, timeout=timeout, out=out, resume=resume,

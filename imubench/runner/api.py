@@ -256,7 +256,7 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
 
 def run(estimators: list[str] | str, datasets: list[str] | str, trials: str | None = None,
         data_root: str | None = None, params: dict[str, dict[str, Any]] | None = None,
-        executor: str = "process", jobs: int | None = None, scheduler: str | None = None, cache: bool = True,
+        executor: str | None = None, jobs: int | None = None, scheduler: str | None = None, cache: bool = True,
         cache_dir: str | None = None, save_estimates: bool = False, timeout: float | None = None,
         out: str | Path | None = None, results_dir: str | Path = "results", resume: str | Path | None = None,
         transforms: list[list[str]] | None = None, **kwargs: Any) -> pd.DataFrame:
@@ -267,11 +267,16 @@ def run(estimators: list[str] | str, datasets: list[str] | str, trials: str | No
     ``{"madgwick": {"beta": 0.05}}``. ``resume``: a run directory to finish (its manifest's
     configuration is reused; finished jobs come from the cache). ``transforms``: chains of trial
     transforms (``[["rate=50"], ["rate=100"]]``), each trial runs once per chain. The run
-    directory is in ``df.attrs["run_dir"]``.
+    directory is in ``df.attrs["run_dir"]``. ``executor`` (default ``"process"``), ``jobs`` and
+    ``scheduler`` given with ``resume`` replace the run's (a new cluster; they change no number).
     """
     if resume is not None:
         manifest = read_manifest(resume)
         config = RunConfig(**manifest["config"])
+        where = {"executor": executor, "jobs": jobs, "scheduler": scheduler}
+        for key, value in where.items():
+            if value is not None:
+                setattr(config, key, value)
         resumed_with = kwargs.pop("command", None) or sys.argv
         return run_config(config, out=_absolute(resume), command=manifest.get("command"),
                           resumed=list(manifest.get("resumed", [])) + [resumed_with], **kwargs)
@@ -279,7 +284,8 @@ def run(estimators: list[str] | str, datasets: list[str] | str, trials: str | No
         estimators=parse_estimator_list(estimators),
         datasets=[d for d in (datasets.split(",") if isinstance(datasets, str) else datasets) if d.strip()],
         trials=trials, data_root=_absolute(data_root), params=params or {},
-        executor=executor, jobs=jobs or (default_jobs() if executor != "serial" else 1), scheduler=scheduler,
+        executor=executor or "process", jobs=jobs or (default_jobs() if executor != "serial" else 1),
+        scheduler=scheduler,
         cache=cache, cache_dir=_absolute(cache_dir), save_estimates=save_estimates,
         timeout=timeout, transforms=[list(c) for c in transforms or []])
     return run_config(config, out=_absolute(out), results_dir=Path(results_dir).resolve(), **kwargs)

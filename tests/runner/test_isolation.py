@@ -1,0 +1,125 @@
+"""One bad estimator fails its own rows only: a corrupt checkpoint, a worker-killing estimator,
+a cache that cannot be written; a table whose first row has no result still prints (exit 3)."""
+from __future__ import annotations
+
+import pandas as pd
+from click.testing import CliRunner
+
+import imubench
+from imubench.cli import main
+from imubench.estimators.base import _REGISTRY, register_estimator
+from imubench.runner import execute as X
+from imubench.runner import executors as E
+from imubench.runner.rundir import read_metrics, write_metrics
+from imubench.runner.store import ResultCache
+
+TRIALS = "static_tilted_100hz,combined_100hz"
+
+CRASH_PLUGIN = '''
+import os
+import numpy as np
+from imubench.estimators import Estimator, EstimatorTags
+
+class Crash(Estimator):
+    """Kills its worker process on the combined_100hz trial (a native abort stand-in)."""
+    tags = EstimatorTags(family="baseline")
+    param_help = {}
+    param_spec = {}
+    tuning = "none"
+    def __init__(self):
+        pass
+    def _estimate(self, s):
+        if s.n == 9000:
+            os._exit(13)
+        return np.tile([1.0, 0, 0, 0], (s.n, 1))
+'''
+
+
+def test_corrupt_checkpoint_fails_only_its_rows(tmp_path):
+    bad = tmp_path / "CORRUPT.pt"
+    bad.write_bytes(b"not a checkpoint at all")
+    df = imubench.run(estimators="modela,madgwick", datasets="synthetic", trials=TRIALS, executor="serial",
+                      params={"modela": {"weights": str(bad)}}, out=tmp_path / "r", cache=False)
+    mine = df[df["estimator_name"] == "modela"]
+    other = df[df["estimator_name"] == "madgwick"]
+    assert len(mine) == 2 and (mine["status"] == "failed").all()
+    assert mine["error"].str.startswith("CheckpointError:").all()
+    assert not mine["error"].str.contains("worker lost").any()
+    assert len(other) == 2 and (other["status"] == "ok").all() and other["inclination"].notna().all()
+
+
+def test_worker_crash_is_traced_to_its_job(tmp_path, monkeypatch, make_plugin):
+    env = make_plugin("imubench_crashplugin2", CRASH_PLUGIN,
+                      {"imubench.estimators": {"t-crash2": "imubench_crashplugin2:Crash"}})
+    monkeypatch.setenv("PYTHONPATH", env["PYTHONPATH"])
+    monkeypatch.syspath_prepend(str(make_plugin.site))
+    register_estimator("t-crash2", "imubench_crashplugin2:Crash")
+    try:
+        df = imubench.run(estimators="t-crash2,gyro", datasets="synthetic", trials=TRIALS, executor="process",
+                          jobs=2, out=tmp_path / "r", cache=False)
+    finally:
+        _REGISTRY.pop("t-crash2", None)
+    status = {(r.estimator, r.trial): r.status for r in df.itertuples()}
+    assert status == {("t-crash2", "static_tilted_100hz"): "ok", ("gyro", "static_tilted_100hz"): "ok",
+                      ("t-crash2", "combined_100hz"): "failed", ("gyro", "combined_100hz"): "ok"}
+    err = df.loc[df.estimator == "t-crash2", "error"].dropna()
+    err = err[err != ""].iloc[0]
+    assert err.startswith("worker lost while running t-crash2 on synthetic/combined_100hz (BrokenProcessPool")
+
+
+def test_task_error_is_not_a_lost_worker():
+    class Raising:
+        def result(self):
+            raise RuntimeError("boom")
+
+    job = imubench.runner.plan.plan_jobs(["gyro"], ["synthetic"], "static_tilted_100hz")[0]
+    (row,) = E._rows_or_failure(Raising(), [job])
+    assert row["status"] == "failed" and row["error"] == "error in the worker: RuntimeError: boom"
+
+
+def test_cache_write_error_never_fails_a_computed_job(tmp_path, monkeypatch, capsys):
+    def full_disk(self, key, value):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(ResultCache, "put", full_disk)
+    monkeypatch.setattr(X, "_WARNED", set())
+    df = imubench.run(estimators="gyro,acc", datasets="synthetic", trials=TRIALS, executor="serial",
+                      out=tmp_path / "r", cache_dir=tmp_path / "cache")
+    assert (df["status"] == "ok").all() and len(df) == 4
+    err = capsys.readouterr().err
+    assert err.count("result cache not written") == 1 and "No space left on device" in err
+
+
+def _first_row_without_result(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` with gyro's first trial replaced by a row of a job that never ran (no tags)."""
+    first = df.index[df["estimator"] == "gyro"][0]
+    job = imubench.runner.plan.plan_jobs(["gyro"], ["synthetic"], df.loc[first, "trial"])[0]
+    lost = pd.DataFrame([X.failed_row(job, "loading trial: OSError: gone")])
+    return pd.concat([df.drop(index=first).iloc[:0], lost, df.drop(index=first)], ignore_index=True)
+
+
+def test_run_prints_the_table_when_a_first_trial_has_no_result(tmp_path, monkeypatch):
+    real = X.load_trial
+
+    def flaky(ref):
+        if ref.name == "static_tilted_100hz":
+            raise OSError("gone")
+        return real(ref)
+
+    monkeypatch.setattr(X, "load_trial", flaky)
+    res = CliRunner().invoke(main, ["run", "-e", "gyro,acc", "-d", "synthetic", "-t", TRIALS, "--executor", "serial",
+                                    "--no-cache", "--out", str(tmp_path / "r")])
+    assert res.exit_code == 3, res.output
+    assert "combined_100hz" in res.output and "failed" in res.output
+    assert "loading trial: OSError: gone" in " ".join(res.output.split())
+
+
+def test_report_prints_the_table_when_a_first_trial_has_no_result(tmp_path):
+    df = imubench.run(estimators="gyro,acc", datasets="synthetic", trials=TRIALS, executor="serial",
+                      out=tmp_path / "r", cache=False)
+    run_dir = tmp_path / "r"
+    write_metrics(run_dir, _first_row_without_result(read_metrics(run_dir)))
+    res = CliRunner().invoke(main, ["report", str(run_dir), "--no-plots"])
+    assert res.exit_code == 3, res.output
+    assert "combined_100hz" in res.output and "1 of 4 jobs" in res.output
+    assert len(df) == 4
