@@ -185,9 +185,9 @@ def test_dask_scheduler_lost_keeps_rows_and_resumes(tmp_path, slow_plugin):
     assert manifest["status"] == "interrupted"
     kept = read_metrics(tmp_path / "r")
     assert len(kept) >= 2 and (kept["status"] == "ok").all()  # nothing marked failed, no NaN crash
-    done = imubench.run(resume=tmp_path / "r", executor="serial")
+    done = imubench.run([], [], resume=tmp_path / "r", executor="serial")
     assert (done["status"] == "ok").all() and done["cached"].sum() >= len(kept)
-    assert read_manifest(tmp_path / "r")["config"]["executor"] == "dask"  # the run's own, kept
+    assert read_manifest(tmp_path / "r")["config"]["executor"] == "serial"  # finished elsewhere, recorded
 
 
 def test_relative_paths_are_resolved_on_the_client(tmp_path, monkeypatch):
