@@ -25,7 +25,8 @@ def estimators_cmd(verbose: bool) -> None:
         t = cls.tags
         defaults = cls.param_defaults()
         if verbose:
-            params = "\n".join(f"{k}={v!r}: {cls.param_help.get(k, '')}" for k, v in defaults.items())
+            params = "\n".join(f"{k}={v!r} ({cls.param_spec[k].describe() if k in cls.param_spec else 'undeclared'}): "
+                               f"{cls.param_help.get(k, '')}" for k, v in defaults.items())
         else:
             params = ", ".join(f"{k}={v!r}" for k, v in defaults.items())
         table.add_row(name, t.family, "9D" if t.uses_mag else "6D", "yes" if t.estimates_heading else "no",

@@ -33,7 +33,7 @@ from .common import EXIT_INTERRUPTED, EXIT_JOBS_FAILED, command_line, console, c
 @click.option("--save-estimates", is_flag=True, help="Also write per-sample quaternions (compressed .npz).")
 @click.option("--timeout", type=float, default=None, help="Seconds per job before it is marked failed.")
 @click.option("--resume", type=click.Path(file_okay=False, exists=True), default=None,
-              help="Finish an interrupted run directory (--executor, --jobs, --scheduler may move it to other workers).")
+              help="Finish an interrupted run directory (--executor, --jobs, --scheduler may move it elsewhere).")
 @click.option("--metric", type=click.Choice(list(METRICS)), default="inclination", show_default=True,
               help="Metric of the printed table.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no table.")

@@ -25,7 +25,8 @@ from imubench.runner.api import RunInterrupted
 from imubench.runner.plan import plan_jobs
 from imubench.runner.rundir import read_manifest, read_metrics
 
-TRIALS = "static_tilted_100hz,slow_rotation_50hz,slow_rotation_100hz,fast_rotation_200hz,combined_100hz,slow_translation_100hz"
+TRIALS = ("static_tilted_100hz,slow_rotation_50hz,slow_rotation_100hz,fast_rotation_200hz,combined_100hz,"
+          "slow_translation_100hz")
 
 SLOW_PLUGIN = '''
 import os
@@ -51,7 +52,8 @@ IMUBENCH = str(Path(sys.executable).with_name("imubench"))
 
 @pytest.fixture
 def slow_plugin(make_plugin, monkeypatch):
-    env = make_plugin("imubench_slowplugin", SLOW_PLUGIN, {"imubench.estimators": {"t-slow": "imubench_slowplugin:Slow"}})
+    env = make_plugin("imubench_slowplugin", SLOW_PLUGIN,
+                      {"imubench.estimators": {"t-slow": "imubench_slowplugin:Slow"}})
     monkeypatch.setenv("PYTHONPATH", env["PYTHONPATH"])
     monkeypatch.syspath_prepend(str(make_plugin.site))
     register_estimator("t-slow", "imubench_slowplugin:Slow")
@@ -136,7 +138,8 @@ def test_signal_stops_workers_marks_interrupted_and_resumes_identically(tmp_path
 def test_dask_without_workers_says_so_and_honours_timeout(tmp_path, capfd):
     from dask.distributed import LocalCluster
 
-    with LocalCluster(n_workers=0, processes=False, protocol="tcp://", host="127.0.0.1", dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=0, processes=False, protocol="tcp://", host="127.0.0.1",
+                      dashboard_address=None) as cluster:
         with pytest.raises(RunInterrupted) as info:
             imubench.run(estimators="gyro", datasets="synthetic", trials="static_tilted_100hz", executor="dask",
                          scheduler=cluster.scheduler_address, timeout=2, out=tmp_path / "r", cache=False)

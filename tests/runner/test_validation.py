@@ -142,3 +142,14 @@ def test_vqf_bad_tau_acc_is_an_error_not_an_abort():
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     assert "refused: estimator 'vqf': tau_acc: expected float > 0, got 0.0" in res.stdout
+
+
+def test_help_shows_the_declared_ranges():
+    from pathlib import Path
+
+    cli = Path(sys.executable).with_name("imubench")
+    res = subprocess.run([str(cli), "estimators", "-v"], capture_output=True, text=True, timeout=300,
+                         env={**__import__("os").environ, "COLUMNS": "300"})
+    assert res.returncode == 0, res.stderr
+    assert "beta=0.1 (float >= 0): gradient-descent gain" in res.stdout
+    assert "tau_acc=3.0 (float > 0)" in res.stdout
