@@ -144,9 +144,10 @@ def _n_workers(client: Any) -> int:
 
 def _dask(groups: list[list[Job]], context: dict, jobs: int | None = None, scheduler: str | None = None,
           timeout: float | None = None, poll_s: float = 1.0, **_: Any) -> Iterator[Rows]:
-    """Tasks on a Dask cluster. With no worker connected it says so ("waiting for workers (0
-    connected) since …") and, with ``timeout``, gives up after that long; a lost scheduler raises
-    :class:`ExecutorLost` (the rows already returned stay, the run is resumable)."""
+    """Tasks on a Dask cluster. A task whose worker died (``KilledWorker``) is run again job by job,
+    one at a time once the rest is done, so only the job that kills a worker fails. With no worker connected it says so ("waiting for
+    workers (0 connected) since …") and, with ``timeout``, gives up after that long; a lost
+    scheduler raises :class:`ExecutorLost` (the rows already returned stay, the run is resumable)."""
     from dask.distributed import Client, LocalCluster, wait
 
     cluster = None
@@ -162,7 +163,15 @@ def _dask(groups: list[list[Job]], context: dict, jobs: int | None = None, sched
         futures = client.map(run_jobs, groups, context=context, pure=False)
         owner = {f.key: g for f, g in zip(futures, groups)}
         pending, idle_since = set(futures), None
-        while pending:
+        suspects: list[list[Job]] = []
+        alone: set[str] = set()
+        while pending or suspects:
+            if suspects and not pending:
+                single = client.submit(run_jobs, suspects[0], context=context, pure=False)
+                owner[single.key] = suspects.pop(0)
+                alone.add(single.key)
+                futures.append(single)
+                pending.add(single)
             try:
                 wait(list(pending), timeout=poll_s, return_when="FIRST_COMPLETED")
             except Exception:  # noqa: BLE001 - TimeoutError (nothing finished yet), cancelled futures: below
@@ -171,14 +180,19 @@ def _dask(groups: list[list[Job]], context: dict, jobs: int | None = None, sched
             pending -= done
             cancelled = False
             for fut in done:
+                group = owner[fut.key]
                 if fut.status == "cancelled":  # the scheduler dropped it: lost, not failed
                     cancelled = True
+                elif fut.status == "error" and _worker_died(fut.exception()) and fut.key not in alone:
+                    # its worker died (it, or a task beside it, killed it): run its jobs again one at
+                    # a time, nothing else on the cluster then, so the one that kills a worker is found
+                    suspects.extend([job] for job in group)
                 else:
-                    yield _rows_or_failure(fut, owner[fut.key])
+                    yield _rows_or_failure(fut, group)
             if cancelled:
                 raise ExecutorLost("scheduler lost (the connection closed and unfinished tasks were dropped)")
             if not pending:
-                break
+                continue
             try:
                 n = _n_workers(client)
             except Exception as exc:  # noqa: BLE001 - OSError, CommClosedError, TimeoutError, …
@@ -199,9 +213,12 @@ def _dask(groups: list[list[Job]], context: dict, jobs: int | None = None, sched
                 client.cancel(futures)
             except Exception:  # noqa: BLE001 - the scheduler may be gone already
                 pass
-        client.close(timeout=5)
-        if cluster is not None:
-            cluster.close(timeout=5)
+        for closing in (client, cluster):
+            try:
+                if closing is not None:
+                    closing.close(timeout=5)
+            except Exception:  # noqa: BLE001 - a cluster that does not close in time is left to exit with us
+                pass
 
 
 _IMPL: dict[str, Callable[..., Iterator[Rows]]] = {"serial": _serial, "process": _process, "dask": _dask}

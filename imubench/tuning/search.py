@@ -192,6 +192,10 @@ def grid_search(estimator: str, trials: Sequence[Trial], axes: Mapping[str, Sequ
     if overlap:
         raise UsageError(f"parameter(s) both fixed and on the grid: {', '.join(sorted(overlap))}")
     est.check_param_names(axes, est.name)
+    problems = [p for k, values in {**axes, **{k: [v] for k, v in fixed.items()}}.items() for v in values
+                for p in est.check_param_values({k: v})[1]]
+    if problems:  # the declared ranges (``param_spec``), before any trial is run
+        raise UsageError(f"estimator '{est.name}': " + "; ".join(dict.fromkeys(problems)))
     if not trials:
         raise UsageError("no trials to tune on")
     metrics = reported_metrics(est, trials)

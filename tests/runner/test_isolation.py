@@ -123,3 +123,25 @@ def test_report_prints_the_table_when_a_first_trial_has_no_result(tmp_path):
     assert res.exit_code == 3, res.output
     assert "combined_100hz" in res.output and "1 of 4 jobs" in res.output
     assert len(df) == 4
+
+
+def test_dask_killed_worker_is_traced_to_its_job(tmp_path, monkeypatch, make_plugin):
+    import dask
+    import distributed  # noqa: F401 - its config defaults are loaded before dask.config.set below
+
+    env = make_plugin("imubench_crashplugin3", CRASH_PLUGIN,
+                      {"imubench.estimators": {"t-crash3": "imubench_crashplugin3:Crash"}})
+    monkeypatch.setenv("PYTHONPATH", env["PYTHONPATH"])
+    monkeypatch.syspath_prepend(str(make_plugin.site))
+    register_estimator("t-crash3", "imubench_crashplugin3:Crash")
+    try:
+        with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+            df = imubench.run(estimators="t-crash3,gyro", datasets="synthetic", trials=TRIALS, executor="dask",
+                              jobs=1, out=tmp_path / "r", cache=False)
+    finally:
+        _REGISTRY.pop("t-crash3", None)
+    status = {(r.estimator, r.trial): r.status for r in df.itertuples()}
+    assert status == {("t-crash3", "static_tilted_100hz"): "ok", ("gyro", "static_tilted_100hz"): "ok",
+                      ("t-crash3", "combined_100hz"): "failed", ("gyro", "combined_100hz"): "ok"}
+    err = df.loc[(df.estimator == "t-crash3") & (df.trial == "combined_100hz"), "error"].iloc[0]
+    assert err.startswith("worker lost while running t-crash3 on synthetic/combined_100hz (KilledWorker"), err

@@ -153,3 +153,12 @@ def test_help_shows_the_declared_ranges():
     assert res.returncode == 0, res.stderr
     assert "beta=0.1 (float >= 0): gradient-descent gain" in res.stdout
     assert "tau_acc=3.0 (float > 0)" in res.stdout
+
+
+def test_tune_grid_checked_against_the_declarations():
+    import imubench
+    from imubench.tuning.search import grid_search
+
+    trials = imubench.load_dataset("synthetic")[:1]
+    with pytest.raises(UsageError, match=r"estimator 'madgwick': beta: expected float >= 0, got -1"):
+        grid_search("madgwick", trials, {"beta": [-1, 0.1]})
