@@ -1,6 +1,6 @@
 """Estimators: the contract, the registry, the floors, classical filters and learned networks."""
-from .base import (Estimator, EstimatorInputError, EstimatorTags, UnknownNameError, estimator_class,
+from .base import (Estimator, EstimatorInputError, EstimatorTags, Param, UnknownNameError, estimator_class,
                    get_estimator, list_estimators, register_estimator)
 
-__all__ = ["Estimator", "EstimatorInputError", "EstimatorTags", "UnknownNameError", "estimator_class",
+__all__ = ["Estimator", "EstimatorInputError", "EstimatorTags", "Param", "UnknownNameError", "estimator_class",
            "get_estimator", "list_estimators", "register_estimator"]
