@@ -97,12 +97,13 @@ def _wait_for(predicate, bound_s: float = 120.0, step_s: float = 0.2) -> bool:
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads worker PIDs from /proc")
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
-def test_signal_stops_workers_marks_interrupted_and_resumes_identically(tmp_path, slow_plugin, signum):
+@pytest.mark.parametrize("signum, executor", [(signal.SIGTERM, "process"), (signal.SIGINT, "process"),
+                                              (signal.SIGTERM, "dask")])
+def test_signal_stops_workers_marks_interrupted_and_resumes_identically(tmp_path, slow_plugin, signum, executor):
     run_dir, log = tmp_path / "run", tmp_path / "run.jsonl"
     env = dict(slow_plugin, IMUBENCH_TEST_SLOW="1.5")
     cmd = [IMUBENCH, "run", "-e", "t-slow,gyro", "-d", "synthetic", "-t", TRIALS,
-           "--executor", "process", "-j", "2", "--no-cache", "-q", "--out", str(run_dir), "--log", str(log)]
+           "--executor", executor, "-j", "2", "--no-cache", "-q", "--out", str(run_dir), "--log", str(log)]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert _wait_for(lambda: log.exists() and len(log.read_text().splitlines()) >= 2), "no job finished"
