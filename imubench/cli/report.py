@@ -1,6 +1,7 @@
 """`imubench report` (tables, statistics, HTML, run comparison) and `imubench plot` (figures)."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import click
@@ -11,7 +12,7 @@ from ..core.metrics import METRICS
 from ..report import BY, FORMATS, build_tables, render, rich_tables, write_boxplots
 from ..report.tables import select_rows
 from ..runner.rundir import METRICS_CSV, read_metrics
-from .common import CATALOG, console, csv_list, plugin_option, user_errors
+from .common import CATALOG, EXIT_JOBS_FAILED, console, csv_list, plugin_option, user_errors
 from ..report.terminal import print_table
 
 EXTENSIONS = {".md": "markdown", ".markdown": "markdown", ".tex": "latex", ".csv": "csv", ".json": "json",
@@ -83,7 +84,8 @@ def report_cmd(run_dir, fmt, metric, estimators, trials, datasets, by, tags, gro
     """Tables shaped like the paper's Tables 4–9 and boxplots like its Figures 14–18.
 
     RUN_DIR defaults to the newest run under ./results. With --compare RUN_A RUN_B, a diff
-    table of two runs instead. --estimators, --trials and --datasets select rows of either.
+    table of two runs instead. --estimators, --trials and --datasets select rows of either. Exit code 3 (after the tables)
+    when some of the run's jobs failed.
     """
 
     def select(df, strict=True):
@@ -126,6 +128,11 @@ def report_cmd(run_dir, fmt, metric, estimators, trials, datasets, by, tags, gro
     if plots:
         for p in write_boxplots(tables, run_dir, plot_format, by_group=by == "group"):
             click.echo(f"boxplot: {p}")
+    n_failed = int((df["status"] == "failed").sum()) if "status" in df.columns else 0
+    if n_failed:
+        click.echo(f"{n_failed} of {len(df)} jobs of {run_dir} failed (see the `error` column of metrics.csv)",
+                   err=True)
+        sys.exit(EXIT_JOBS_FAILED)
 
 
 def _summaries(tables, exclude_seen):

@@ -6,13 +6,15 @@ import sys
 from pathlib import Path
 
 import click
+from click.core import ParameterSource
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+from ..core.metrics import METRICS
 from ..report.render import rich_tables
 from ..report.tables import build_tables
-from ..runner.api import run
+from ..runner.api import RunInterrupted, run
 from ..runner.executors import EXECUTORS
-from .common import (CATALOG, EXIT_JOBS_FAILED, command_line, console, csv_list, err_console, plugin_option, run_params,
+from .common import (CATALOG, EXIT_INTERRUPTED, EXIT_JOBS_FAILED, command_line, console, csv_list, err_console, plugin_option, run_params,
                      user_errors)
 from ..report.terminal import print_table
 
@@ -39,8 +41,10 @@ from ..report.terminal import print_table
 @click.option("--no-cache", is_flag=True, help="Recompute every job (the result cache is used by default).")
 @click.option("--save-estimates", is_flag=True, help="Also write per-sample quaternions (compressed .npz).")
 @click.option("--timeout", type=float, default=None, help="Seconds per job before it is marked failed.")
-@click.option("--resume", type=click.Path(file_okay=False, exists=True), default=None, help="Finish an interrupted run directory.")
-@click.option("--metric", default="inclination", show_default=True, help="Metric of the printed table.")
+@click.option("--resume", type=click.Path(file_okay=False, exists=True), default=None,
+              help="Finish an interrupted run directory (--executor, --jobs, --scheduler may move it elsewhere).")
+@click.option("--metric", type=click.Choice(list(METRICS)), default="inclination", show_default=True,
+              help="Metric of the printed table.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no table.")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None, help="Write one JSON line per finished job.")
 @plugin_option
@@ -49,7 +53,9 @@ def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, exe
             save_estimates, timeout, resume, metric, quiet, log_path, plugins) -> None:
     """Run every estimator on every selected trial and print the per-trial error table.
 
-    Exit code 0 when all jobs succeeded, 3 when any job failed (the rest still ran).
+    Exit code 0 when all jobs succeeded, 3 when any job failed (the rest still ran); stopped
+    before the end (finished jobs kept, resumable): 130 on SIGINT, 143 on SIGTERM, 4 when the
+    Dask scheduler was lost or no worker connected within --timeout.
     """
     if resume is None and not (estimators and datasets):
         raise click.UsageError("--estimators and --datasets are required (or --resume RUN_DIR)")
@@ -72,11 +78,19 @@ def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, exe
         progress.update(task, completed=done, total=total, failed=failed)
 
     try:
+        if click.get_current_context().get_parameter_source("executor") is ParameterSource.DEFAULT:
+            executor = None  # a resumed run keeps its own executor unless one is given
         df = run(estimators or [], datasets or [], trials=trials, data_root=data_root, params=params,
                  executor=executor, jobs=jobs, scheduler=scheduler, cache=not no_cache,
                  save_estimates=save_estimates, timeout=timeout, out=out, resume=resume, plugins=plugins,
                  command=command_line(click.get_current_context()), progress=on_progress, log=log,
                  notice=lambda msg: err_console.print(f"[yellow]note:[/] {msg}", highlight=False, soft_wrap=True))
+    except RunInterrupted as exc:
+        progress.stop()
+        err_console.print(f"[bold yellow]interrupted:[/] {exc.reason}: {exc.done} of {exc.total} jobs finished "
+                          f"and kept in {exc.run_dir}", highlight=False, soft_wrap=True)
+        err_console.print(f"resume with: {exc.resume_command}", highlight=False, soft_wrap=True)
+        sys.exit(128 + exc.signum if exc.signum else EXIT_INTERRUPTED)
     finally:
         progress.stop()
         if log_fh:

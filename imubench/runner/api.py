@@ -7,9 +7,13 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
+import shlex
+import signal
 import sys
+import threading
 import time
 import warnings
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Callable
@@ -24,15 +28,60 @@ from ..datasets.base import get_dataset
 from ..datasets.config import catalogs_in_use, user_catalog_paths
 from ..estimators.base import Estimator, estimator_class, list_estimators, register_estimator
 from .execute import CACHE_WRITE_ERROR, cached_row, failed_row, prepare_worker
-from .executors import EXECUTORS, default_jobs, execute
+from .executors import EXECUTORS, ExecutorLost, default_jobs, execute
 from .plan import EstimatorSpec, Job, canonical_label, parse_estimator_list, plan_jobs
 from .provenance import environment
 from .rundir import (ESTIMATES, MANIFEST, Manifest, ManifestError, estimate_path, lock_run_dir, order_columns,
                      read_manifest, write_jobs, write_manifest, write_metrics)
 from .store import ResultCache, default_cache_dir
 
-__all__ = ["RunConfig", "run", "run_config", "load_params_file", "estimator_items", "ResultsWriteError",
-           "RunNotice"]
+__all__ = ["RunConfig", "RunInterrupted", "run", "run_config", "load_params_file", "estimator_items",
+           "ResultsWriteError", "RunNotice"]
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """The run stopped before every job finished (SIGINT, SIGTERM, the Dask scheduler lost, no
+    workers within ``--timeout``); finished rows are written, the manifest says ``interrupted``
+    and ``imubench run --resume run_dir`` finishes it."""
+
+    def __init__(self, run_dir: Path, reason: str, done: int, total: int, signum: int | None = None):
+        super().__init__(reason)
+        self.run_dir, self.reason, self.done, self.total, self.signum = run_dir, reason, done, total, signum
+
+    @property
+    def resume_command(self) -> str:
+        return f"imubench run --resume {shlex.quote(str(self.run_dir))}"
+
+    def __str__(self) -> str:
+        return (f"run interrupted ({self.reason}): {self.done} of {self.total} jobs finished and kept in "
+                f"{self.run_dir}; finish it with: {self.resume_command}")
+
+
+class _Signalled(KeyboardInterrupt):
+    """SIGTERM (or SIGINT) arrived: raised in the main thread by the handler of :func:`_stop_on_signals`."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@contextmanager
+def _stop_on_signals():
+    """Turn SIGTERM and SIGINT into :class:`_Signalled` while jobs run (main thread only), so the
+    executor stops its workers and the run is marked interrupted."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise _Signalled(signum)
+
+    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
 
 @dataclass
 class RunConfig:
@@ -264,17 +313,25 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
             progress(len(rows), len(jobs), sum(r["status"] == "failed" for r in rows.values()))
 
     report(list(rows.values()))
+    stream = execute(config.executor, list(groups.values()), context, jobs=config.jobs,
+                     scheduler=config.scheduler, timeout=config.timeout)
     try:
-        for group_rows in execute(config.executor, list(groups.values()), context, jobs=config.jobs,
-                                  scheduler=config.scheduler):
-            report(group_rows)
-    except KeyboardInterrupt:
-        manifest.update(status="interrupted", jobs_done=len(rows))
-        try:
-            write_manifest(run_dir, manifest)
-        except OSError:  # the interruption is what the user needs to hear about
-            pass
-        raise
+        with _stop_on_signals():
+            for group_rows in stream:
+                report(group_rows)
+    except (KeyboardInterrupt, ExecutorLost) as exc:
+        stream.close()  # stops the workers
+        signum = getattr(exc, "signum", signal.SIGINT if isinstance(exc, KeyboardInterrupt) else None)
+        reason = signal.Signals(signum).name if signum else str(exc)
+        kept = [rows[j.job_id] for j in jobs if j.job_id in rows]
+        if kept:
+            write_metrics(run_dir, order_columns(pd.DataFrame(kept)))
+        manifest.update(status="interrupted", interrupted_by=reason, jobs_done=len(kept),
+                        finished=_dt.datetime.now().isoformat(timespec="seconds"))
+        write_manifest(run_dir, manifest)
+        raise RunInterrupted(run_dir, reason, len(kept), len(jobs), signum) from None
+    finally:
+        stream.close()
     for job in jobs:  # a worker that died takes its jobs with it: never lose a row silently
         if job.job_id not in rows:
             rows[job.job_id] = failed_row(job, "no result returned by the executor (worker lost)")
@@ -363,7 +420,7 @@ def _config_from_manifest(resume: str | Path, manifest: Manifest) -> RunConfig:
 
 def run(estimators: list[str | Estimator] | str, datasets: list[str] | str, trials: str | None = None,
         data_root: str | None = None, params: dict[str, dict[str, Any]] | None = None,
-        executor: str = "process", jobs: int | None = None, scheduler: str | None = None, cache: bool = True,
+        executor: str | None = None, jobs: int | None = None, scheduler: str | None = None, cache: bool = True,
         cache_dir: str | None = None, save_estimates: bool = False, timeout: float | None = None,
         out: str | Path | None = None, results_dir: str | Path = "results", resume: str | Path | None = None,
         transforms: list[list[str]] | None = None, plugins: list[str] | None = None,
@@ -380,12 +437,18 @@ def run(estimators: list[str | Estimator] | str, datasets: list[str] | str, tria
     modules to import first (plus ``$IMUBENCH_PLUGINS``). The run directory is in
     ``df.attrs["run_dir"]``. Instances of classes a worker process cannot import (defined in an
     interactive session or a function) run in this process (a warning says so).
+    ``executor`` (default ``"process"``), ``jobs`` and ``scheduler`` given with ``resume``
+    replace the run's (a new cluster; they change no number).
     """
     if resume is not None:
         manifest = read_manifest(resume)
         config = _config_from_manifest(resume, manifest)
+        where = {"executor": executor, "jobs": jobs, "scheduler": scheduler}
+        for key, value in where.items():
+            if value is not None:
+                setattr(config, key, value)
         resumed_with = kwargs.pop("command", None) or sys.argv
-        return run_config(config, out=resume, command=manifest.get("command"),
+        return run_config(config, out=_absolute(resume), command=manifest.get("command"),
                           resumed=list(manifest.get("resumed", [])) + [resumed_with], **kwargs)
     plugin_list = load_plugins(plugin_specs(plugins or ()))
     items, params, classes, local = estimator_items(estimators, params)
@@ -396,9 +459,15 @@ def run(estimators: list[str | Estimator] | str, datasets: list[str] | str, tria
     config = RunConfig(
         estimators=items,
         datasets=[d for d in (datasets.split(",") if isinstance(datasets, str) else datasets) if d.strip()],
-        trials=trials, data_root=str(data_root) if data_root else None, params=params,
-        executor=executor, jobs=jobs or (default_jobs() if executor != "serial" else 1), scheduler=scheduler,
-        cache=cache, cache_dir=str(cache_dir) if cache_dir else None, save_estimates=save_estimates,
+        trials=trials, data_root=_absolute(data_root), params=params or {},
+        executor=executor or "process", jobs=jobs or (default_jobs() if executor != "serial" else 1),
+        scheduler=scheduler,
+        cache=cache, cache_dir=_absolute(cache_dir), save_estimates=save_estimates,
         timeout=timeout, transforms=[list(c) for c in transforms or []], plugins=plugin_list, classes=classes,
         catalogs=[str(Path(c).resolve()) for c in catalogs] if catalogs is not None else user_catalog_paths())
-    return run_config(config, out=out, results_dir=results_dir, **kwargs)
+    return run_config(config, out=_absolute(out), results_dir=Path(results_dir).resolve(), **kwargs)
+
+
+def _absolute(path: str | Path | None) -> str | None:
+    """An absolute path, resolved here: a worker (a Dask worker elsewhere) has another working directory."""
+    return str(Path(path).expanduser().resolve()) if path else None

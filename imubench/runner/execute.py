@@ -9,6 +9,7 @@ import json
 import math
 import os
 import signal
+import sys
 import threading
 import time
 import traceback
@@ -157,19 +158,19 @@ def _tag_columns(tags: EstimatorTags) -> dict[str, Any]:
 
 def _run_one(job: Job, trial: Trial, fingerprint: str, cache: ResultCache | None,
              estimates_dir: Path | None) -> dict[str, Any]:
-    est = get_estimator(job.estimator.name, **job.estimator.param_dict)
-    seen = getattr(est, "seen_trials", None)
-    result: dict[str, Any] = {
-        **_tag_columns(type(est).tags), "tuning": est.tuning,
-        "heading_valid": trial.heading_valid, "n_samples": trial.n, "fs": trial.fs,
-        "trial_tags": ",".join(trial.tags), "seen_in_training": False,
-        "data_warnings": data_warnings(trial),
-    }
+    """One job, isolated: whatever fails (constructing the estimator, loading its checkpoint,
+    estimating, checking, scoring) fails this row alone, with the reason."""
+    result: dict[str, Any] = {"heading_valid": trial.heading_valid, "n_samples": trial.n, "fs": trial.fs,
+                              "trial_tags": ",".join(trial.tags), "seen_in_training": False,
+                              "data_warnings": data_warnings(trial)}
     t0 = time.perf_counter()
+    est = None
     try:
+        est = get_estimator(job.estimator.name, **job.estimator.param_dict)
         # the instance's tags, not the class's: a checkpoint's window sets the look-ahead (loads it)
         tags = est.tags
-        result.update(_tag_columns(tags))
+        result.update(_tag_columns(tags), tuning=est.tuning)
+        seen = getattr(est, "seen_trials", None)
         result["seen_in_training"] = bool(callable(seen) and f"{trial.dataset}/{trial.name}" in seen())
         blocked = blocking_reason(trial, tags.uses_mag)
         if blocked:
@@ -196,7 +197,7 @@ def _run_one(job: Job, trial: Trial, fingerprint: str, cache: ResultCache | None
         result.update({"status": "failed", "error": reason, "duration_s": time.perf_counter() - t0,
                        **{m: math.nan for m in METRICS}})
     row = {**_base_row(job), **result, "cached": False}
-    if cache is not None and result["status"] == STATUS_OK:
+    if cache is not None and est is not None and result["status"] == STATUS_OK:
         problem = cache.put(cache_key(job, est, fingerprint), result)
         if problem:
             row[CACHE_WRITE_ERROR] = problem  # the runner warns once and drops this field

@@ -13,7 +13,8 @@ from ..datasets.base import get_dataset, parse_dataset_spec
 from ..estimators.base import estimator_class
 
 __all__ = ["EstimatorSpec", "TrialRef", "Job", "parse_estimator_list", "parse_set_options", "plan_jobs",
-           "params_label", "split_label", "canonical_label", "merge_params", "expand_estimators", "LABEL_SEP"]
+           "params_label", "split_label", "canonical_label", "merge_params", "expand_estimators", "LABEL_SEP",
+           "validate_settings"]
 
 
 LABEL_SEP = "@"
@@ -197,6 +198,31 @@ def expand_estimators(estimators: list[str | EstimatorSpec],
     return specs
 
 
+def validate_settings(estimators: list[str | EstimatorSpec],
+                      params: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Check every parameter value of the run (``params`` keyed by label) against its estimator's ``param_spec`` (names are
+    checked by :meth:`EstimatorSpec.make`); returns ``params`` coerced (``1`` -> ``1.0`` for a float,
+    a list -> a tuple for a quaternion). One :class:`UsageError` lists every bad value."""
+    out, problems = dict(params), []
+    for e in estimators:
+        if isinstance(e, EstimatorSpec):
+            name, given = e.name, e.param_dict
+        else:
+            label = canonical_label(e)
+            name = split_label(label)[0]
+            given = params.get(label) or {}
+        cls = estimator_class(name)
+        known = {k: v for k, v in given.items() if k in cls.param_defaults()}
+        values, bad = cls.check_param_values(known)
+        problems.extend(f"{e.label if isinstance(e, EstimatorSpec) else label}.{b}" for b in bad)
+        if not isinstance(e, EstimatorSpec) and label in params:
+            out[label] = {**given, **values}
+    if problems:
+        what = "a bad parameter value" if len(problems) == 1 else f"{len(problems)} bad parameter values"
+        raise UsageError(f"{what}: " + "; ".join(problems))
+    return out
+
+
 def plan_jobs(estimators: list[str | EstimatorSpec], datasets: list[str], trials: str | None = None,
               data_root: str | None = None, params: dict[str, dict[str, Any]] | None = None,
               timeout_s: float | None = None, save_estimates: bool = False,
@@ -208,6 +234,7 @@ def plan_jobs(estimators: list[str | EstimatorSpec], datasets: list[str], trials
     a list of transform chains (see :mod:`imubench.transforms`); every trial is run once
     per chain (``()`` = the recording as it is).
     """
+    params = validate_settings(estimators, {canonical_label(k): v for k, v in (params or {}).items()})
     specs = expand_estimators(estimators, params)
     refs: list[TrialRef] = []
     root = str(data_root) if data_root else None
