@@ -89,7 +89,7 @@ class Trial:
         if self.mag is not None:
             set_("mag", self._as_float("mag", self.mag))
         n = self._check_shapes()
-        mask = np.ones(n, bool) if self.eval_mask is None else np.asarray(self.eval_mask)
+        mask = np.ones(n, bool) if self.eval_mask is None else np.array(self.eval_mask, order="C", copy=True)
         if mask.shape != (n,) or mask.dtype != bool:
             self._fail("eval_mask", f"must be a bool array of shape ({n},), got {mask.dtype} {mask.shape}")
         set_("eval_mask", mask)
@@ -109,7 +109,9 @@ class Trial:
 
     def _as_float(self, key: str, value: Any) -> np.ndarray:
         try:
-            arr = np.array(value, dtype=np.float64, copy=True)
+            # C order: the compiled estimators read rows; a Fortran-ordered array (h5py/MAT
+            # loaders) would be copied again on every estimate() call
+            arr = np.array(value, dtype=np.float64, order="C", copy=True)
         except (TypeError, ValueError) as exc:
             self._fail(key, f"not numeric ({exc})")
         return arr
