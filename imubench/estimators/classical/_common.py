@@ -25,13 +25,11 @@ import math
 import numba
 import numpy as np
 
-from ...core import quat as Q
 from ...core.trial import Sensors
 from ..base import Estimator
-from ..floors import tilt_from_acc
 
 __all__ = ["CompiledFilter", "sample_periods", "initial_attitude", "quat_from_acc_mag", "check_q0", "as_bool",
-           "exp_half_step"]
+           "exp_half_step", "tilt_q0", "triad_q0"]
 
 #: relative agreement (1 ppm) below which measured sample intervals are replaced by 1/fs
 UNIFORM_RTOL = 1e-6
@@ -77,21 +75,84 @@ def _intervals_match(t, fs, rtol):  # pragma: no cover - compiled
     return True
 
 
-def quat_from_acc_mag(acc: np.ndarray, mag: np.ndarray) -> np.ndarray:
-    """Sensor -> ENU quaternion (4,) from one accelerometer (m/s²) and magnetometer sample.
+@numba.njit(cache=True, error_model="numpy")
+def tilt_q0(ax, ay, az):  # pragma: no cover - compiled
+    """Sensor -> ENU quaternion ``(w, x, y, z)`` turning one specific-force sample (m/s²)
+    onto up: the shortest arc, bit-identical to ``floors.tilt_from_acc`` (the same
+    operations on scalars, without numpy's per-call overhead, which costs more than the
+    kernel on a short trial). NaN for a zero sample."""
+    n = math.sqrt(ax * ax + ay * ay + az * az)
+    ax, ay, az = ax / n, ay / n, az / n
+    # a · up and a × up with up = (0, 0, 1), spelled out as numpy evaluates them (the
+    # products with 0 and 1 stay: they decide the signs of zeros)
+    w = 1.0 + (ax * 0.0 + ay * 0.0 + az * 1.0)
+    c0 = ay * 1.0 - az * 0.0
+    c1 = az * 0.0 - ax * 1.0
+    c2 = ax * 0.0 - ay * 0.0
+    if w < 1e-12:  # antiparallel: a half turn about an axis orthogonal to a
+        w = 0.0
+        c0 = ay * 0.0 - az * 0.0
+        c1 = az * 1.0 - ax * 0.0
+        c2 = ax * 0.0 - ay * 1.0
+        if math.sqrt(c0 * c0 + c1 * c1 + c2 * c2) < 1e-6:
+            c0 = ay * 0.0 - az * 1.0
+            c1 = az * 0.0 - ax * 0.0
+            c2 = ax * 1.0 - ay * 0.0
+    m = math.sqrt(w * w + c0 * c0 + c1 * c1 + c2 * c2)
+    if not m > 0.0:
+        return np.nan, np.nan, np.nan, np.nan
+    return w / m, c0 / m, c1 / m, c2 / m
 
-    Up is the specific-force direction, east is ``mag × up``, north ``up × east`` (TRIAD
-    with gravity as the primary vector); the rows of the sensor -> earth matrix are the earth
-    axes in sensor coordinates.
-    """
-    up = np.asarray(acc, float) / np.linalg.norm(acc)
-    east = np.cross(mag, up)
-    ne = np.linalg.norm(east)
-    if not ne > 0:  # magnetometer parallel to gravity (or zero): heading unobservable
-        return tilt_from_acc(up)
-    east = east / ne
-    north = np.cross(up, east)
-    return Q.from_matrix(np.stack([east, north, up]))
+
+@numba.njit(cache=True, error_model="numpy")
+def triad_q0(ax, ay, az, mx, my, mz):  # pragma: no cover - compiled
+    """Sensor -> ENU quaternion ``(w, x, y, z)``, ``w >= 0``, from one accelerometer (m/s²)
+    and magnetometer sample: up is the specific-force direction, east ``mag × up``, north
+    ``up × east`` (TRIAD with gravity as the primary vector); the rows of the sensor -> earth
+    matrix are the earth axes in sensor coordinates; the quaternion by Shepperd's method (the
+    largest of trace and diagonal picks the branch, as ``core.quat.from_matrix``).
+    Magnetometer parallel to gravity (or zero): heading unobservable, the tilt of ``up``."""
+    n = math.sqrt(ax * ax + ay * ay + az * az)
+    ux, uy, uz = ax / n, ay / n, az / n
+    ex = my * uz - mz * uy
+    ey = mz * ux - mx * uz
+    ez = mx * uy - my * ux
+    ne = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if not ne > 0.0:
+        return tilt_q0(ux, uy, uz)
+    ex, ey, ez = ex / ne, ey / ne, ez / ne
+    nx = uy * ez - uz * ey
+    ny = uz * ex - ux * ez
+    nz = ux * ey - uy * ex
+    # R = [[ex, ey, ez], [nx, ny, nz], [ux, uy, uz]]
+    tr = ex + ny + uz
+    best, top = 0, tr
+    if ex > top:
+        best, top = 1, ex
+    if ny > top:
+        best, top = 2, ny
+    if uz > top:
+        best = 3
+    if best == 0:
+        w, x, y, z = 1.0 + tr, uy - nz, ez - ux, nx - ey
+    elif best == 1:
+        w, x, y, z = uy - nz, 1.0 + ex - ny - uz, ey + nx, ez + ux
+    elif best == 2:
+        w, x, y, z = ez - ux, ey + nx, 1.0 - ex + ny - uz, nz + uy
+    else:
+        w, x, y, z = nx - ey, ez + ux, nz + uy, 1.0 - ex - ny + uz
+    m = math.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0.0:
+        m = -m
+    return w / m, x / m, y / m, z / m
+
+
+def quat_from_acc_mag(acc: np.ndarray, mag: np.ndarray) -> np.ndarray:
+    """Sensor -> ENU quaternion (4,) from one accelerometer (m/s²) and magnetometer sample
+    (TRIAD, see :func:`triad_q0`)."""
+    a = np.asarray(acc, dtype=np.float64)
+    m = np.asarray(mag, dtype=np.float64)
+    return np.array(triad_q0(float(a[0]), float(a[1]), float(a[2]), float(m[0]), float(m[1]), float(m[2])))
 
 
 def as_bool(v: Any) -> bool:
@@ -124,7 +185,8 @@ def initial_attitude(s: Sensors, use_mag: bool, q0: Any = None) -> np.ndarray:
         return given
     if use_mag and s.mag is not None:
         return quat_from_acc_mag(s.acc[0], s.mag[0])
-    return tilt_from_acc(s.acc[0])
+    a = s.acc[0]
+    return np.array(tilt_q0(float(a[0]), float(a[1]), float(a[2])))
 
 
 class CompiledFilter(Estimator):
