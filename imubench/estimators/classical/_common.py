@@ -14,6 +14,12 @@ trials and many parameter settings run in a single call (grid searches)::
 - ``out`` (P, N, 4): written by the kernel; ``out[p, k]`` is the attitude after the update
   with sample ``k`` (sample 0 included), sensor -> ENU.
 
+A filter may add a *grid kernel* with the same arguments except ``out`` (N, 4, P): all
+settings stepped in lock-step, settings innermost, so that the P independent recursions fill
+the vector lanes (a single setting is one serial dependency chain that no compiler can
+vectorise). Grid and scalar kernel call one inlined step function, so they compute the same
+bits; ``estimate_grid`` hands the grid kernel's output out as (P, N, 4) views.
+
 The kernels keep no state between calls and never read ``out``.
 """
 from __future__ import annotations
@@ -29,7 +35,7 @@ from ...core.trial import Sensors
 from ..base import Estimator
 
 __all__ = ["CompiledFilter", "sample_periods", "initial_attitude", "quat_from_acc_mag", "check_q0", "as_bool",
-           "exp_half_step", "tilt_q0", "triad_q0"]
+           "exp_half_step", "tilt_q0", "triad_q0", "unit3"]
 
 #: relative agreement (1 ppm) below which measured sample intervals are replaced by 1/fs
 UNIFORM_RTOL = 1e-6
@@ -52,6 +58,16 @@ def exp_half_step(gx, gy, gz, h):  # pragma: no cover - compiled
         c = math.cos(a)
         sc = 0.5 * h * math.sin(a) / a
     return c, sc * gx, sc * gy, sc * gz
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def unit3(x, y, z):  # pragma: no cover - compiled
+    """``(x, y, z) / |(x, y, z)|`` and whether the norm is > 0 (else the input unchanged)."""
+    n = math.sqrt(x * x + y * y + z * z)
+    if n > 0.0:
+        inv = 1.0 / n
+        return x * inv, y * inv, z * inv, True
+    return x, y, z, False
 
 
 def sample_periods(s: Sensors) -> np.ndarray:
@@ -198,6 +214,8 @@ class CompiledFilter(Estimator):
     """
 
     kernel: ClassVar[Callable[..., None]]
+    #: the same filter stepping all settings in lock-step, ``out`` (N, 4, P); used when P > 1
+    grid_kernel: ClassVar[Callable[..., None] | None] = None
     use_mag: ClassVar[bool] = False
 
     def kernel_row(self, params: Mapping[str, Any]) -> tuple[float, ...]:
@@ -231,6 +249,11 @@ class CompiledFilter(Estimator):
                     q0[i, j] = default
                 else:
                     q0[i, j] = check_q0(p["q0"])
+        if self.grid_kernel is not None and len(params) > 1:
+            # settings innermost: (N, 4, P), handed out as (P, N, 4) views without a copy
+            soa = np.empty((int(starts[-1]), 4, len(params)))
+            self.grid_kernel(gyr, acc, mag, dt, starts, q0, rows, soa)
+            return [soa[starts[j]:starts[j + 1]].transpose(2, 0, 1) for j in range(len(sensors))]
         out = np.empty((len(params), int(starts[-1]), 4))
         self.kernel(gyr, acc, mag, dt, starts, q0, rows, out)
         return [out[:, starts[j]:starts[j + 1]] for j in range(len(sensors))]

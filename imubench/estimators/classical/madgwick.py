@@ -21,11 +21,12 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
 from ..base import EstimatorTags, register_estimator
-from ._common import CompiledFilter, as_bool
+from ._common import CompiledFilter, as_bool, unit3
 
-__all__ = ["Madgwick", "Madgwick9D", "madgwick_kernel"]
+__all__ = ["Madgwick", "Madgwick9D", "madgwick_kernel", "madgwick_grid_kernel", "madgwick_step"]
 
 
 #: gradient norm below which the correction is skipped (see the kernel)
@@ -34,7 +35,64 @@ GRADIENT_EPS = 1e-12
 C45 = math.sqrt(0.5)
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def madgwick_step(w, x, y, z, gx, gy, gz, ax, ay, az, mx, my, mz, h, beta, mscale, use_acc, use_mag):  # pragma: no cover
+    """One Madgwick update of the NWU state ``(w, x, y, z)``: gyroscope ``g`` rad/s over
+    ``h`` s, corrected along the gradient from the unit specific force ``a`` (when
+    ``use_acc``) and the unit field ``m`` (when ``use_mag`` too). Returns the new state.
+
+    Shared by the scalar and the lock-step grid kernel, so both compute the same bits; the
+    gradient threshold is a select, not a jump, so that the grid loop over settings vectorises.
+    """
+    # quaternion rate from the gyroscope: ½ q ⊗ (0, ω)
+    qdw = 0.5 * (-x * gx - y * gy - z * gz)
+    qdx = 0.5 * (w * gx + y * gz - z * gy)
+    qdy = 0.5 * (w * gy - x * gz + z * gx)
+    qdz = 0.5 * (w * gz + x * gy - y * gx)
+    if use_acc:
+        # gravity: f_g = Rᵀ e_z − â and the gradient J_gᵀ f_g
+        f0 = 2.0 * (x * z - w * y) - ax
+        f1 = 2.0 * (w * x + y * z) - ay
+        f2 = 2.0 * (0.5 - x * x - y * y) - az
+        s0 = -2.0 * y * f0 + 2.0 * x * f1
+        s1 = 2.0 * z * f0 + 2.0 * w * f1 - 4.0 * x * f2
+        s2 = -2.0 * w * f0 + 2.0 * z * f1 - 4.0 * y * f2
+        s3 = 2.0 * x * f0 + 2.0 * y * f1
+        if use_mag:
+            # measured field in the earth frame h = R m̂; reference b = (|h_xy|, 0, h_z)
+            hx = (1.0 - 2.0 * (y * y + z * z)) * mx + 2.0 * (x * y - w * z) * my + 2.0 * (x * z + w * y) * mz
+            hy = 2.0 * (x * y + w * z) * mx + (1.0 - 2.0 * (x * x + z * z)) * my + 2.0 * (y * z - w * x) * mz
+            hz = 2.0 * (x * z - w * y) * mx + 2.0 * (y * z + w * x) * my + (1.0 - 2.0 * (x * x + y * y)) * mz
+            bx = math.sqrt(hx * hx + hy * hy) * mscale
+            bz = hz * mscale
+            # f_m = Rᵀ b − m̂ and the gradient J_mᵀ f_m (Madgwick 2010, eqs. 29-30)
+            m0 = 2.0 * bx * (0.5 - y * y - z * z) + 2.0 * bz * (x * z - w * y) - mx
+            m1 = 2.0 * bx * (x * y - w * z) + 2.0 * bz * (w * x + y * z) - my
+            m2 = 2.0 * bx * (w * y + x * z) + 2.0 * bz * (0.5 - x * x - y * y) - mz
+            s0 += -2.0 * bz * y * m0 + (-2.0 * bx * z + 2.0 * bz * x) * m1 + 2.0 * bx * y * m2
+            s1 += 2.0 * bz * z * m0 + (2.0 * bx * y + 2.0 * bz * w) * m1 + (2.0 * bx * z - 4.0 * bz * x) * m2
+            s2 += (-4.0 * bx * y - 2.0 * bz * w) * m0 + (2.0 * bx * x + 2.0 * bz * z) * m1 \
+                + (2.0 * bx * w - 4.0 * bz * y) * m2
+            s3 += (-4.0 * bx * z + 2.0 * bz * x) * m0 + (-2.0 * bx * w + 2.0 * bz * y) * m1 \
+                + 2.0 * bx * x * m2
+        sn = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2 + s3 * s3)
+        # below 1e-12 the estimate already agrees with the measurement and the normalised
+        # gradient's direction is rounding noise: no step
+        step = sn > GRADIENT_EPS
+        inv = beta / sn
+        qdw = qdw - inv * s0 if step else qdw
+        qdx = qdx - inv * s1 if step else qdx
+        qdy = qdy - inv * s2 if step else qdy
+        qdz = qdz - inv * s3 if step else qdz
+    w += qdw * h
+    x += qdx * h
+    y += qdy * h
+    z += qdz * h
+    inv = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    return w * inv, x * inv, y * inv, z * inv
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
 def madgwick_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
     """Batched Madgwick (see ``_common``); ``params[p] = (beta rad/s, mag_ref_scale)``;
     9D when ``mag`` has N rows, 6D when it has none.
@@ -56,75 +114,59 @@ def madgwick_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no c
             y = C45 * (ey - ex)
             z = C45 * (ez - ew)
             for k in range(starts[s], starts[s + 1]):
-                gx, gy, gz = gyr[k, 0], gyr[k, 1], gyr[k, 2]
-                # quaternion rate from the gyroscope: ½ q ⊗ (0, ω)
-                qdw = 0.5 * (-x * gx - y * gy - z * gz)
-                qdx = 0.5 * (w * gx + y * gz - z * gy)
-                qdy = 0.5 * (w * gy - x * gz + z * gx)
-                qdz = 0.5 * (w * gz + x * gy - y * gx)
-                ax, ay, az = acc[k, 0], acc[k, 1], acc[k, 2]
-                an = math.sqrt(ax * ax + ay * ay + az * az)
-                if an > 0.0:
-                    inv = 1.0 / an
-                    ax *= inv
-                    ay *= inv
-                    az *= inv
-                    # gravity: f_g = Rᵀ e_z − â and the gradient J_gᵀ f_g
-                    f0 = 2.0 * (x * z - w * y) - ax
-                    f1 = 2.0 * (w * x + y * z) - ay
-                    f2 = 2.0 * (0.5 - x * x - y * y) - az
-                    s0 = -2.0 * y * f0 + 2.0 * x * f1
-                    s1 = 2.0 * z * f0 + 2.0 * w * f1 - 4.0 * x * f2
-                    s2 = -2.0 * w * f0 + 2.0 * z * f1 - 4.0 * y * f2
-                    s3 = 2.0 * x * f0 + 2.0 * y * f1
-                    if use_mag:
-                        mx, my, mz = mag[k, 0], mag[k, 1], mag[k, 2]
-                        mn = math.sqrt(mx * mx + my * my + mz * mz)
-                        if mn > 0.0:
-                            inv = 1.0 / mn
-                            mx *= inv
-                            my *= inv
-                            mz *= inv
-                            # measured field in the earth frame h = R m̂; reference b = (|h_xy|, 0, h_z)
-                            hx = (1.0 - 2.0 * (y * y + z * z)) * mx + 2.0 * (x * y - w * z) * my + 2.0 * (x * z + w * y) * mz
-                            hy = 2.0 * (x * y + w * z) * mx + (1.0 - 2.0 * (x * x + z * z)) * my + 2.0 * (y * z - w * x) * mz
-                            hz = 2.0 * (x * z - w * y) * mx + 2.0 * (y * z + w * x) * my + (1.0 - 2.0 * (x * x + y * y)) * mz
-                            bx = math.sqrt(hx * hx + hy * hy) * mscale
-                            bz = hz * mscale
-                            # f_m = Rᵀ b − m̂ and the gradient J_mᵀ f_m (Madgwick 2010, eqs. 29-30)
-                            m0 = 2.0 * bx * (0.5 - y * y - z * z) + 2.0 * bz * (x * z - w * y) - mx
-                            m1 = 2.0 * bx * (x * y - w * z) + 2.0 * bz * (w * x + y * z) - my
-                            m2 = 2.0 * bx * (w * y + x * z) + 2.0 * bz * (0.5 - x * x - y * y) - mz
-                            s0 += -2.0 * bz * y * m0 + (-2.0 * bx * z + 2.0 * bz * x) * m1 + 2.0 * bx * y * m2
-                            s1 += 2.0 * bz * z * m0 + (2.0 * bx * y + 2.0 * bz * w) * m1 + (2.0 * bx * z - 4.0 * bz * x) * m2
-                            s2 += (-4.0 * bx * y - 2.0 * bz * w) * m0 + (2.0 * bx * x + 2.0 * bz * z) * m1 \
-                                + (2.0 * bx * w - 4.0 * bz * y) * m2
-                            s3 += (-4.0 * bx * z + 2.0 * bz * x) * m0 + (-2.0 * bx * w + 2.0 * bz * y) * m1 \
-                                + 2.0 * bx * x * m2
-                    sn = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2 + s3 * s3)
-                    # below 1e-12 the estimate already agrees with the measurement and the
-                    # normalised gradient's direction is rounding noise: no step
-                    if sn > GRADIENT_EPS:
-                        inv = beta / sn
-                        qdw -= inv * s0
-                        qdx -= inv * s1
-                        qdy -= inv * s2
-                        qdz -= inv * s3
-                h = dt[k]
-                w += qdw * h
-                x += qdx * h
-                y += qdy * h
-                z += qdz * h
-                inv = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
-                w *= inv
-                x *= inv
-                y *= inv
-                z *= inv
+                ax, ay, az, ok_a = unit3(acc[k, 0], acc[k, 1], acc[k, 2])
+                mx = my = mz = 0.0
+                ok_m = False
+                if use_mag:
+                    mx, my, mz, ok_m = unit3(mag[k, 0], mag[k, 1], mag[k, 2])
+                w, x, y, z = madgwick_step(w, x, y, z, gyr[k, 0], gyr[k, 1], gyr[k, 2], ax, ay, az, mx, my, mz,
+                                           dt[k], beta, mscale, ok_a, ok_m)
                 # NWU -> ENU: (C, 0, 0, C) ⊗ q
                 out[p, k, 0] = C45 * (w - z)
                 out[p, k, 1] = C45 * (x - y)
                 out[p, k, 2] = C45 * (y + x)
                 out[p, k, 3] = C45 * (z + w)
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def madgwick_grid_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
+    """:func:`madgwick_kernel` for many settings in lock-step: the same convention, except
+    ``out`` is (N, 4, P) (structure of arrays, settings innermost). The loop over settings is
+    innermost, so the P independent dependency chains fill the vector lanes (AVX2: 4)."""
+    use_mag = mag.shape[0] > 0
+    n_set = params.shape[0]
+    beta = np.ascontiguousarray(params[:, 0])
+    mscale = np.ascontiguousarray(params[:, 1])
+    W = np.empty(n_set)
+    X = np.empty(n_set)
+    Y = np.empty(n_set)
+    Z = np.empty(n_set)
+    for s in range(starts.shape[0] - 1):
+        for p in range(n_set):
+            ew, ex, ey, ez = q0[p, s, 0], q0[p, s, 1], q0[p, s, 2], q0[p, s, 3]
+            W[p] = C45 * (ew + ez)
+            X[p] = C45 * (ex + ey)
+            Y[p] = C45 * (ey - ex)
+            Z[p] = C45 * (ez - ew)
+        for k in range(starts[s], starts[s + 1]):
+            gx, gy, gz, h = gyr[k, 0], gyr[k, 1], gyr[k, 2], dt[k]
+            ax, ay, az, ok_a = unit3(acc[k, 0], acc[k, 1], acc[k, 2])
+            mx = my = mz = 0.0
+            ok_m = False
+            if use_mag:
+                mx, my, mz, ok_m = unit3(mag[k, 0], mag[k, 1], mag[k, 2])
+            ow, ox, oy, oz = out[k, 0], out[k, 1], out[k, 2], out[k, 3]
+            for p in range(n_set):
+                w, x, y, z = madgwick_step(W[p], X[p], Y[p], Z[p], gx, gy, gz, ax, ay, az, mx, my, mz, h,
+                                           beta[p], mscale[p], ok_a, ok_m)
+                W[p] = w
+                X[p] = x
+                Y[p] = y
+                Z[p] = z
+                ow[p] = C45 * (w - z)
+                ox[p] = C45 * (x - y)
+                oy[p] = C45 * (y + x)
+                oz[p] = C45 * (z + w)
 
 
 _MADGWICK_HELP = {
@@ -141,6 +183,7 @@ class Madgwick(CompiledFilter):
     param_help = dict(_MADGWICK_HELP)
     tuning = "reference defaults (β = 0.1 rad/s, Madgwick's C code)"
     kernel = staticmethod(madgwick_kernel)
+    grid_kernel = staticmethod(madgwick_grid_kernel)
 
     def __init__(self, beta: float = 0.1, q0: tuple[float, float, float, float] | None = None):
         self.beta = beta
@@ -160,6 +203,7 @@ class Madgwick9D(CompiledFilter):
                               "reference (BROAD's published numbers); off = the corrected filter"}
     tuning = "reference defaults (β = 0.1 rad/s, Madgwick's C code)"
     kernel = staticmethod(madgwick_kernel)
+    grid_kernel = staticmethod(madgwick_grid_kernel)
     use_mag = True
 
     def __init__(self, beta: float = 0.1, legacy_c: bool = False,

@@ -17,14 +17,65 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
 from ..base import EstimatorTags, register_estimator
-from ._common import CompiledFilter
+from ._common import CompiledFilter, unit3
 
-__all__ = ["Mahony", "Mahony9D", "mahony_kernel"]
+__all__ = ["Mahony", "Mahony9D", "mahony_kernel", "mahony_grid_kernel", "mahony_step"]
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def mahony_step(w, x, y, z, ix, iy, iz, gx, gy, gz, ax, ay, az, mx, my, mz, h, kp, ki, use_acc, use_mag):  # pragma: no cover
+    """One Mahony update of the attitude ``(w, x, y, z)`` (sensor -> ENU) and the integral
+    ``i``: gyroscope ``g`` rad/s over ``h`` s, corrected from the unit specific force ``a``
+    (when ``use_acc``) and the unit field ``m`` (when ``use_mag`` too). Returns the new
+    ``(w, x, y, z, ix, iy, iz)``; shared by the scalar and the lock-step grid kernel."""
+    if use_acc:
+        # predicted gravity direction in the sensor frame: v = Rᵀ e_z
+        vx = 2.0 * (x * z - w * y)
+        vy = 2.0 * (y * z + w * x)
+        vz = 1.0 - 2.0 * (x * x + y * y)
+        ex = ay * vz - az * vy
+        ey = az * vx - ax * vz
+        ez = ax * vy - ay * vx
+        if use_mag:
+            r00 = 1.0 - 2.0 * (y * y + z * z)
+            r01 = 2.0 * (x * y - w * z)
+            r02 = 2.0 * (x * z + w * y)
+            r10 = 2.0 * (x * y + w * z)
+            r11 = 1.0 - 2.0 * (x * x + z * z)
+            r12 = 2.0 * (y * z - w * x)
+            r20 = 2.0 * (x * z - w * y)
+            r21 = 2.0 * (y * z + w * x)
+            r22 = 1.0 - 2.0 * (x * x + y * y)
+            hx = r00 * mx + r01 * my + r02 * mz
+            hy = r10 * mx + r11 * my + r12 * mz
+            hz = r20 * mx + r21 * my + r22 * mz
+            by = math.sqrt(hx * hx + hy * hy)
+            # predicted field direction in the sensor frame: Rᵀ (0, by, hz)
+            wx = r10 * by + r20 * hz
+            wy = r11 * by + r21 * hz
+            wz = r12 * by + r22 * hz
+            ex += my * wz - mz * wy
+            ey += mz * wx - mx * wz
+            ez += mx * wy - my * wx
+        ix += ki * ex * h
+        iy += ki * ey * h
+        iz += ki * ez * h
+        gx += kp * ex + ix
+        gy += kp * ey + iy
+        gz += kp * ez + iz
+    hh = 0.5 * h
+    qw = w + hh * (-x * gx - y * gy - z * gz)
+    qx = x + hh * (w * gx + y * gz - z * gy)
+    qy = y + hh * (w * gy - x * gz + z * gx)
+    qz = z + hh * (w * gz + x * gy - y * gx)
+    inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    return qw * inv, qx * inv, qy * inv, qz * inv, ix, iy, iz
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
 def mahony_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
     """Batched Mahony (see ``_common``); ``params[p] = (Kp 1/s, Ki 1/s²)``; 9D when
     ``mag`` has N rows. The integral state starts at zero in every trial."""
@@ -38,70 +89,62 @@ def mahony_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cov
             iy = 0.0
             iz = 0.0
             for k in range(starts[s], starts[s + 1]):
-                gx, gy, gz = gyr[k, 0], gyr[k, 1], gyr[k, 2]
-                h = dt[k]
-                ax, ay, az = acc[k, 0], acc[k, 1], acc[k, 2]
-                an = math.sqrt(ax * ax + ay * ay + az * az)
-                if an > 0.0:
-                    inv = 1.0 / an
-                    ax *= inv
-                    ay *= inv
-                    az *= inv
-                    # predicted gravity direction in the sensor frame: v = Rᵀ e_z
-                    vx = 2.0 * (x * z - w * y)
-                    vy = 2.0 * (y * z + w * x)
-                    vz = 1.0 - 2.0 * (x * x + y * y)
-                    ex = ay * vz - az * vy
-                    ey = az * vx - ax * vz
-                    ez = ax * vy - ay * vx
-                    if use_mag:
-                        mx, my, mz = mag[k, 0], mag[k, 1], mag[k, 2]
-                        mn = math.sqrt(mx * mx + my * my + mz * mz)
-                        if mn > 0.0:
-                            inv = 1.0 / mn
-                            mx *= inv
-                            my *= inv
-                            mz *= inv
-                            r00 = 1.0 - 2.0 * (y * y + z * z)
-                            r01 = 2.0 * (x * y - w * z)
-                            r02 = 2.0 * (x * z + w * y)
-                            r10 = 2.0 * (x * y + w * z)
-                            r11 = 1.0 - 2.0 * (x * x + z * z)
-                            r12 = 2.0 * (y * z - w * x)
-                            r20 = 2.0 * (x * z - w * y)
-                            r21 = 2.0 * (y * z + w * x)
-                            r22 = 1.0 - 2.0 * (x * x + y * y)
-                            hx = r00 * mx + r01 * my + r02 * mz
-                            hy = r10 * mx + r11 * my + r12 * mz
-                            hz = r20 * mx + r21 * my + r22 * mz
-                            by = math.sqrt(hx * hx + hy * hy)
-                            # predicted field direction in the sensor frame: Rᵀ (0, by, hz)
-                            wx = r10 * by + r20 * hz
-                            wy = r11 * by + r21 * hz
-                            wz = r12 * by + r22 * hz
-                            ex += my * wz - mz * wy
-                            ey += mz * wx - mx * wz
-                            ez += mx * wy - my * wx
-                    ix += ki * ex * h
-                    iy += ki * ey * h
-                    iz += ki * ez * h
-                    gx += kp * ex + ix
-                    gy += kp * ey + iy
-                    gz += kp * ez + iz
-                hh = 0.5 * h
-                qw = w + hh * (-x * gx - y * gy - z * gz)
-                qx = x + hh * (w * gx + y * gz - z * gy)
-                qy = y + hh * (w * gy - x * gz + z * gx)
-                qz = z + hh * (w * gz + x * gy - y * gx)
-                inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-                w = qw * inv
-                x = qx * inv
-                y = qy * inv
-                z = qz * inv
+                ax, ay, az, ok_a = unit3(acc[k, 0], acc[k, 1], acc[k, 2])
+                mx = my = mz = 0.0
+                ok_m = False
+                if use_mag:
+                    mx, my, mz, ok_m = unit3(mag[k, 0], mag[k, 1], mag[k, 2])
+                w, x, y, z, ix, iy, iz = mahony_step(w, x, y, z, ix, iy, iz, gyr[k, 0], gyr[k, 1], gyr[k, 2],
+                                                     ax, ay, az, mx, my, mz, dt[k], kp, ki, ok_a, ok_m)
                 out[p, k, 0] = w
                 out[p, k, 1] = x
                 out[p, k, 2] = y
                 out[p, k, 3] = z
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def mahony_grid_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
+    """:func:`mahony_kernel` for many settings in lock-step; ``out`` is (N, 4, P) (settings
+    innermost, see ``madgwick_grid_kernel``)."""
+    use_mag = mag.shape[0] > 0
+    n_set = params.shape[0]
+    kp = np.ascontiguousarray(params[:, 0])
+    ki = np.ascontiguousarray(params[:, 1])
+    W = np.empty(n_set)
+    X = np.empty(n_set)
+    Y = np.empty(n_set)
+    Z = np.empty(n_set)
+    IX = np.empty(n_set)
+    IY = np.empty(n_set)
+    IZ = np.empty(n_set)
+    for s in range(starts.shape[0] - 1):
+        for p in range(n_set):
+            W[p], X[p], Y[p], Z[p] = q0[p, s, 0], q0[p, s, 1], q0[p, s, 2], q0[p, s, 3]
+            IX[p] = 0.0
+            IY[p] = 0.0
+            IZ[p] = 0.0
+        for k in range(starts[s], starts[s + 1]):
+            gx, gy, gz, h = gyr[k, 0], gyr[k, 1], gyr[k, 2], dt[k]
+            ax, ay, az, ok_a = unit3(acc[k, 0], acc[k, 1], acc[k, 2])
+            mx = my = mz = 0.0
+            ok_m = False
+            if use_mag:
+                mx, my, mz, ok_m = unit3(mag[k, 0], mag[k, 1], mag[k, 2])
+            ow, ox, oy, oz = out[k, 0], out[k, 1], out[k, 2], out[k, 3]
+            for p in range(n_set):
+                w, x, y, z, ix, iy, iz = mahony_step(W[p], X[p], Y[p], Z[p], IX[p], IY[p], IZ[p], gx, gy, gz,
+                                                     ax, ay, az, mx, my, mz, h, kp[p], ki[p], ok_a, ok_m)
+                W[p] = w
+                X[p] = x
+                Y[p] = y
+                Z[p] = z
+                IX[p] = ix
+                IY[p] = iy
+                IZ[p] = iz
+                ow[p] = w
+                ox[p] = x
+                oy[p] = y
+                oz[p] = z
 
 
 _MAHONY_HELP = {
@@ -119,6 +162,7 @@ class Mahony(CompiledFilter):
     param_help = dict(_MAHONY_HELP)
     tuning = "reference defaults (K_p = 0.5 1/s, K_i = 0, Madgwick's C code of Mahony's filter)"
     kernel = staticmethod(mahony_kernel)
+    grid_kernel = staticmethod(mahony_grid_kernel)
 
     def __init__(self, kp: float = 0.5, ki: float = 0.0, q0: tuple[float, float, float, float] | None = None):
         self.kp = kp
