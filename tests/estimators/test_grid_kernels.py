@@ -49,3 +49,26 @@ def test_a_one_setting_grid_takes_the_scalar_kernel_and_agrees(trials):
     two = est.estimate_grid(trials[:2], [{"beta": 0.2}, {"beta": 0.05}])
     for a, b in zip(one, two):
         assert a.flags.c_contiguous and np.array_equal(_bits(a[0]), _bits(b[0]))
+
+
+def test_metric_pass_over_settings_equals_the_per_setting_pass(trials):
+    """grid_metrics on a grid kernel's (N, 4, P) output (settings innermost) gives the bits of the
+    per-setting pass, with a masked stretch, NaN reference rows and a non-finite setting."""
+    from imubench.core.fastmetrics import FAST_METRICS, grid_metrics
+
+    tr = trials[1]
+    mask = tr.eval_mask.copy()
+    mask[50:400] = False
+    ref = tr.quat_ref.copy()
+    ref[600:650] = np.nan
+    tr = tr.replace(name="masked", eval_mask=mask, quat_ref=ref)
+    q = get_estimator("madgwick9d").estimate_grid([tr], GRIDS["madgwick9d"])[0]
+    soa = np.array(q.transpose(1, 2, 0))              # (N, 4, P) C-contiguous, as the kernel writes it
+    soa[700, 2, 3] = np.nan                            # setting 3: a non-finite estimate
+    view = soa.transpose(2, 0, 1)
+    assert not view.flags.c_contiguous
+    for metrics in (FAST_METRICS, ("inclination", "total_aligned"), ("heading",)):
+        fast = grid_metrics(view, tr.quat_ref, tr.eval_mask, metrics)
+        ref_pass = grid_metrics(np.ascontiguousarray(view), tr.quat_ref, tr.eval_mask, metrics)
+        assert np.array_equal(fast, ref_pass, equal_nan=True), metrics
+        assert np.isnan(fast[3]).all() and np.isfinite(fast[0][[FAST_METRICS.index(m) for m in metrics]]).all()
