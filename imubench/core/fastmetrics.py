@@ -127,82 +127,15 @@ def _grid_metrics(q_est, q_ref, mask, want, out, offsets):  # pragma: no cover -
             out[p, j] = r2d * math.sqrt(sums[j] / cnt) if want[j] else np.nan
 
 
-@numba.njit(cache=True, fastmath=False, error_model="numpy")
-def _grid_metrics_soa(q_est, q_ref, rows, want, out, offsets):  # pragma: no cover - compiled
-    """:func:`_grid_metrics` for estimates laid out (N, 4, P), settings innermost (what the
-    lock-step grid kernels write, read without a transposing copy): the same operations per
-    setting and every sum in sample order, so the same bits. ``rows``: the evaluated samples
-    (mask and finite reference), ascending."""
-    n_set = q_est.shape[2]
-    # the flags as locals: loaded from the array inside the loop they could not be hoisted
-    # (every store to a sum might alias them)
-    w_tot, w_head, w_incl, w_al, w_free = want[0], want[1], want[2], want[3], want[4]
-    bad = np.zeros(n_set, np.bool_)
-    for k in range(q_est.shape[0]):
+@numba.njit(cache=True)
+def _settings_outermost(soa, out):  # pragma: no cover - compiled
+    """``out[p, k, c] = soa[k, c, p]``: (N, 4, P) -> (P, N, 4), reading the source in order
+    (P sequential write streams); numpy's copy of the transposed view walks the source with
+    a stride of 4P and is ~6x slower."""
+    for k in range(soa.shape[0]):
         for c in range(4):
-            for p in range(n_set):
-                bad[p] |= not math.isfinite(q_est[k, c, p])
-    s_tot = np.zeros(n_set)
-    s_head = np.zeros(n_set)
-    s_incl = np.zeros(n_set)
-    s_free = np.zeros(n_set)
-    s_sin = np.zeros(n_set)
-    s_cos = np.zeros(n_set)
-    for j in range(rows.shape[0]):
-        k = rows[j]
-        rw, rx, ry, rz = q_ref[k, 0], q_ref[k, 1], q_ref[k, 2], q_ref[k, 3]
-        bw, bx, by, bz = _yawfree(rw, rx, ry, rz) if w_free else (1.0, 0.0, 0.0, 0.0)
-        for p in range(n_set):
-            aw, ax, ay, az = q_est[k, 0, p], q_est[k, 1, p], q_est[k, 2, p], q_est[k, 3, p]
-            ew, ex, ey, ez = _err(aw, ax, ay, az, rw, rx, ry, rz)
-            if w_tot:
-                t = _total(ew, ex, ey, ez)
-                s_tot[p] += t * t
-            if w_head:
-                h = 2.0 * math.atan2(abs(ez), abs(ew))
-                s_head[p] += h * h
-            if w_incl:
-                i = 2.0 * math.atan2(math.sqrt(ex * ex + ey * ey), math.sqrt(ew * ew + ez * ez))
-                s_incl[p] += i * i
-            if w_al:
-                r2 = ew * ew + ez * ez
-                if r2 > 0.0:
-                    s_sin[p] += 2.0 * ew * ez / r2
-                    s_cos[p] += (ew * ew - ez * ez) / r2
-                else:
-                    s_cos[p] += 1.0
-            if w_free:
-                fw, fx, fy, fz = _yawfree(aw, ax, ay, az)
-                fw, fx, fy, fz = _err(fw, fx, fy, fz, bw, bx, by, bz)
-                f = _total(fw, fx, fy, fz)
-                s_free[p] += f * f
-    cnt = rows.shape[0]
-    s_al = np.zeros(n_set)
-    if w_al and cnt > 0:
-        cs = np.empty(n_set)
-        sn = np.empty(n_set)
-        for p in range(n_set):
-            cs[p], sn[p] = _half_angle(s_cos[p] / cnt, s_sin[p] / cnt)
-        for j in range(rows.shape[0]):
-            k = rows[j]
-            rw, rx, ry, rz = q_ref[k, 0], q_ref[k, 1], q_ref[k, 2], q_ref[k, 3]
-            for p in range(n_set):
-                ew, ex, ey, ez = _err(q_est[k, 0, p], q_est[k, 1, p], q_est[k, 2, p], q_est[k, 3, p], rw, rx, ry, rz)
-                c, s = cs[p], sn[p]
-                t = _total(c * ew + s * ez, c * ex + s * ey, c * ey - s * ex, c * ez - s * ew)
-                s_al[p] += t * t
-    r2d = 180.0 / math.pi
-    for p in range(n_set):
-        offsets[p] = np.nan
-        if bad[p] or cnt == 0:
-            for j in range(5):
-                out[p, j] = np.nan
-            continue
-        if w_al:
-            offsets[p] = math.atan2(s_sin[p], s_cos[p])
-        sums = (s_tot[p], s_head[p], s_incl[p], s_al[p], s_free[p])
-        for j in range(5):
-            out[p, j] = r2d * math.sqrt(sums[j] / cnt) if want[j] else np.nan
+            for p in range(soa.shape[2]):
+                out[p, k, c] = soa[k, c, p]
 
 
 def grid_metrics(q_est: np.ndarray, q_ref: np.ndarray, eval_mask: np.ndarray,
@@ -211,7 +144,7 @@ def grid_metrics(q_est: np.ndarray, q_ref: np.ndarray, eval_mask: np.ndarray,
     :data:`FAST_METRICS`, NaN in the columns not asked for in ``metrics``. Samples count where
     ``eval_mask`` and the reference is finite; a setting with any non-finite estimate row gets
     NaN everywhere (``evaluate`` would refuse it). Estimates that are a (P, N, 4) view of an
-    (N, 4, P) array (``estimate_grid`` of the lock-step kernels) are read in that layout."""
+    (N, 4, P) array (``estimate_grid`` of the lock-step kernels) are reordered by a compiled copy."""
     unknown = set(metrics) - set(FAST_METRICS)
     if unknown:
         raise ValueError(f"no compiled metric {sorted(unknown)}; available: {', '.join(FAST_METRICS)}")
@@ -224,9 +157,10 @@ def grid_metrics(q_est: np.ndarray, q_ref: np.ndarray, eval_mask: np.ndarray,
     offsets = np.empty(q_est.shape[0])
     soa = np.asarray(q_est).transpose(1, 2, 0)
     if q_est.shape[0] > 1 and soa.flags.c_contiguous and soa.dtype == np.float64:
-        # a grid kernel's (N, 4, P) output seen as (P, N, 4): read as it lies, no transposing copy
-        _grid_metrics_soa(soa, np.where(mask[:, None], q_ref, 0.0), np.flatnonzero(mask), want, out, offsets)
-        return out
+        # a grid kernel's (N, 4, P) output seen as (P, N, 4): one pass per setting needs its
+        # samples contiguous; the compiled copy is a small fraction of the pass
+        q_est = np.empty(q_est.shape)
+        _settings_outermost(soa, q_est)
     q_est = np.ascontiguousarray(q_est, dtype=np.float64)
     _grid_metrics(q_est, np.where(mask[:, None], q_ref, 0.0), mask, want, out, offsets)
     return out
