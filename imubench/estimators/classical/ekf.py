@@ -19,7 +19,7 @@ State ``x = (q_w, q_x, q_y, q_z, b_x, b_y, b_z)``: attitude sensor -> ENU and gy
   tilt, and the full gradient would let magnetic disturbances tilt the estimate).
 - each update is filterpy's: ``S = H P Hᵀ + R``, ``K = P Hᵀ S⁻¹``, ``x ← x + K (z − h)``,
   ``P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ`` (Joseph form); then ``q`` is renormalised
-  (``P`` is left as it is).
+  (``P`` is left as it is). One compiled helper ends both updates (``_joseph``).
 
 ``P₀ = diag(σ_q0² I₄, σ_b0² I₃)`` with ``σ_q0 = 0.05`` and ``σ_b0 = bias_sigma0``; ``q`` from
 the first sample (or ``q0``), ``b = 0``. ``backend="numba"`` (default) runs the twin,
@@ -38,7 +38,7 @@ from ...core.trial import Sensors
 from ..base import EstimatorTags, register_estimator
 from ._common import CompiledFilter, exp_half_step, initial_attitude, sample_periods
 
-__all__ = ["EKF", "EKF9D", "ekf_kernel", "ekf_filterpy", "P0_QUAT_SIGMA", "BACKENDS"]
+__all__ = ["EKF", "EKF9D", "ekf_kernel", "ekf_filterpy", "P0_QUAT_SIGMA", "BACKENDS", "DEFAULTS"]
 
 #: standard deviation of the initial quaternion components (≈ 6° of attitude)
 P0_QUAT_SIGMA = 0.05
@@ -145,13 +145,56 @@ def ekf_filterpy(gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray | None, dt: n
 
 
 # -- the numba twin ---------------------------------------------------------------------------
-@numba.njit(cache=True, fastmath=False)
-def _update(x, P, zv, dy, dz, r, H, PHT, S, SI, K, IKH, T, hv):  # pragma: no cover - compiled
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def _joseph(x, P, K, H, nz, r, y, G, T):  # pragma: no cover - compiled
+    """The end of every update (filterpy's equations), for ``nz`` measurement rows whose
+    Jacobian ``H`` (nz, 4) is zero in the bias columns: ``x ← x + K y``, then the Joseph form
+    ``P ← (I − K H) P (I − K H)ᵀ + r K Kᵀ`` (``R = r I``), then ``q`` renormalised.
+
+    ``I − K H`` differs from the identity only in its first four columns ``G`` (7, 4); the
+    products skip the known identity and zero blocks (only exact zeros are left out, in the
+    order of the full products)."""
+    for i in range(7):
+        v = 0.0
+        for j in range(nz):
+            v += K[i, j] * y[j]
+        x[i] += v
+    for i in range(7):
+        for j in range(4):
+            v = K[i, 0] * H[0, j]
+            for m in range(1, nz):
+                v += K[i, m] * H[m, j]
+            G[i, j] = (1.0 if i == j else 0.0) - v
+    # T = (I − K H) P: the first four columns of I − K H, plus row i of P for the bias rows
+    for i in range(7):
+        for j in range(7):
+            v = G[i, 0] * P[0, j] + G[i, 1] * P[1, j] + G[i, 2] * P[2, j] + G[i, 3] * P[3, j]
+            if i >= 4:
+                v += P[i, j]
+            T[i, j] = v
+    for i in range(7):
+        for j in range(i, 7):
+            v = T[i, 0] * G[j, 0] + T[i, 1] * G[j, 1] + T[i, 2] * G[j, 2] + T[i, 3] * G[j, 3]
+            if j >= 4:
+                v += T[i, j]
+            kk = K[i, 0] * K[j, 0]
+            for m in range(1, nz):
+                kk += K[i, m] * K[j, m]
+            v += r * kk
+            P[i, j] = v
+            P[j, i] = v
+    n = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2] + x[3] * x[3])
+    for i in range(4):
+        x[i] /= n
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def _update(x, P, zv, dy, dz, r, H, PHT, S, SI, K, y, G, T):  # pragma: no cover - compiled
     """One filterpy-style EKF update with the measurement ``q* ⊗ (0, 0, dy, dz) ⊗ q``."""
     w, qx, qy, qz = x[0], x[1], x[2], x[3]
-    hv[0] = 2.0 * (qx * qy + w * qz) * dy + 2.0 * (qx * qz - w * qy) * dz
-    hv[1] = (w * w - qx * qx + qy * qy - qz * qz) * dy + 2.0 * (qy * qz + w * qx) * dz
-    hv[2] = 2.0 * (qy * qz - w * qx) * dy + (w * w - qx * qx - qy * qy + qz * qz) * dz
+    h0 = 2.0 * (qx * qy + w * qz) * dy + 2.0 * (qx * qz - w * qy) * dz
+    h1 = (w * w - qx * qx + qy * qy - qz * qz) * dy + 2.0 * (qy * qz + w * qx) * dz
+    h2 = 2.0 * (qy * qz - w * qx) * dy + (w * w - qx * qx - qy * qy + qz * qz) * dz
     H[0, 0] = 2.0 * (qz * dy - qy * dz)
     H[0, 1] = 2.0 * (qy * dy + qz * dz)
     H[0, 2] = 2.0 * (qx * dy - w * dz)
@@ -167,16 +210,11 @@ def _update(x, P, zv, dy, dz, r, H, PHT, S, SI, K, IKH, T, hv):  # pragma: no co
     # PHT = P Hᵀ (7, 3); H is zero in the bias columns
     for i in range(7):
         for j in range(3):
-            acc_ = 0.0
-            for m in range(4):
-                acc_ += P[i, m] * H[j, m]
-            PHT[i, j] = acc_
+            PHT[i, j] = P[i, 0] * H[j, 0] + P[i, 1] * H[j, 1] + P[i, 2] * H[j, 2] + P[i, 3] * H[j, 3]
     for i in range(3):
         for j in range(3):
-            acc_ = 0.0
-            for m in range(4):
-                acc_ += H[i, m] * PHT[m, j]
-            S[i, j] = acc_ + (r if i == j else 0.0)
+            v = H[i, 0] * PHT[0, j] + H[i, 1] * PHT[1, j] + H[i, 2] * PHT[2, j] + H[i, 3] * PHT[3, j]
+            S[i, j] = v + (r if i == j else 0.0)
     # SI = S⁻¹ (adjugate)
     c00 = S[1, 1] * S[2, 2] - S[1, 2] * S[2, 1]
     c01 = S[1, 2] * S[2, 0] - S[1, 0] * S[2, 2]
@@ -194,39 +232,14 @@ def _update(x, P, zv, dy, dz, r, H, PHT, S, SI, K, IKH, T, hv):  # pragma: no co
     for i in range(7):
         for j in range(3):
             K[i, j] = PHT[i, 0] * SI[0, j] + PHT[i, 1] * SI[1, j] + PHT[i, 2] * SI[2, j]
-    y0 = zv[0] - hv[0]
-    y1 = zv[1] - hv[1]
-    y2 = zv[2] - hv[2]
-    for i in range(7):
-        x[i] += K[i, 0] * y0 + K[i, 1] * y1 + K[i, 2] * y2
-    # Joseph form: P = (I − K H) P (I − K H)ᵀ + r K Kᵀ
-    for i in range(7):
-        for j in range(7):
-            v = 1.0 if i == j else 0.0
-            if j < 4:
-                v -= K[i, 0] * H[0, j] + K[i, 1] * H[1, j] + K[i, 2] * H[2, j]
-            IKH[i, j] = v
-    for i in range(7):
-        for j in range(7):
-            acc_ = 0.0
-            for m in range(7):
-                acc_ += IKH[i, m] * P[m, j]
-            T[i, j] = acc_
-    for i in range(7):
-        for j in range(i, 7):
-            acc_ = 0.0
-            for m in range(7):
-                acc_ += T[i, m] * IKH[j, m]
-            acc_ += r * (K[i, 0] * K[j, 0] + K[i, 1] * K[j, 1] + K[i, 2] * K[j, 2])
-            P[i, j] = acc_
-            P[j, i] = acc_
-    n = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2] + x[3] * x[3])
-    for i in range(4):
-        x[i] /= n
+    y[0] = zv[0] - h0
+    y[1] = zv[1] - h1
+    y[2] = zv[2] - h2
+    _joseph(x, P, K, H, 3, r, y, G, T)
 
 
-@numba.njit(cache=True, fastmath=False)
-def _heading_update(x, P, mx, my, mz, rm, PH, K1, IKH, T):  # pragma: no cover - compiled
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def _heading_update(x, P, mx, my, mz, rm, H, K, y, G, T):  # pragma: no cover - compiled
     """The scalar heading update (filterpy's equations with the 1 × 7 tilt-decoupled H)."""
     w, qx, qy, qz = x[0], x[1], x[2], x[3]
     u = (1.0 - 2.0 * (qy * qy + qz * qz)) * mx + 2.0 * (qx * qy - w * qz) * my + 2.0 * (qx * qz + w * qy) * mz
@@ -234,51 +247,22 @@ def _heading_update(x, P, mx, my, mz, rm, PH, K1, IKH, T):  # pragma: no cover -
     n2 = u * u + v * v
     if n2 <= HORIZONTAL_EPS:
         return
-    h0 = 2.0 * qz
-    h1 = 2.0 * qy
-    h2 = -2.0 * qx
-    h3 = -2.0 * w
+    H[0, 0] = 2.0 * qz
+    H[0, 1] = 2.0 * qy
+    H[0, 2] = -2.0 * qx
+    H[0, 3] = -2.0 * w
     r = rm / n2
     for i in range(7):
-        PH[i] = P[i, 0] * h0 + P[i, 1] * h1 + P[i, 2] * h2 + P[i, 3] * h3
-    S = h0 * PH[0] + h1 * PH[1] + h2 * PH[2] + h3 * PH[3] + r
+        K[i, 0] = P[i, 0] * H[0, 0] + P[i, 1] * H[0, 1] + P[i, 2] * H[0, 2] + P[i, 3] * H[0, 3]
+    S = H[0, 0] * K[0, 0] + H[0, 1] * K[1, 0] + H[0, 2] * K[2, 0] + H[0, 3] * K[3, 0] + r
     SI = 1.0 / S
-    y = 0.0 - math.atan2(u, v)
     for i in range(7):
-        K1[i] = PH[i] * SI
-        x[i] += K1[i] * y
-    for i in range(7):
-        for j in range(7):
-            v_ = 1.0 if i == j else 0.0
-            if j == 0:
-                v_ -= K1[i] * h0
-            elif j == 1:
-                v_ -= K1[i] * h1
-            elif j == 2:
-                v_ -= K1[i] * h2
-            elif j == 3:
-                v_ -= K1[i] * h3
-            IKH[i, j] = v_
-    for i in range(7):
-        for j in range(7):
-            acc_ = 0.0
-            for m in range(7):
-                acc_ += IKH[i, m] * P[m, j]
-            T[i, j] = acc_
-    for i in range(7):
-        for j in range(i, 7):
-            acc_ = 0.0
-            for m in range(7):
-                acc_ += T[i, m] * IKH[j, m]
-            acc_ += r * K1[i] * K1[j]
-            P[i, j] = acc_
-            P[j, i] = acc_
-    n = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2] + x[3] * x[3])
-    for i in range(4):
-        x[i] /= n
+        K[i, 0] *= SI
+    y[0] = 0.0 - math.atan2(u, v)
+    _joseph(x, P, K, H, 1, r, y, G, T)
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
 def ekf_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
     """Batched EKF twin (see ``_common``); ``params[p] = (gyr_noise rad/s/√Hz, bias_noise
     rad/s/√s, acc_noise m/s², mag_noise µT, bias_sigma0 rad/s)``; 9D when ``mag`` has N rows."""
@@ -293,12 +277,10 @@ def ekf_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover 
     S = np.zeros((3, 3))
     SI = np.zeros((3, 3))
     K = np.zeros((7, 3))
-    IKH = np.zeros((7, 7))
+    G = np.zeros((7, 4))
     T = np.zeros((7, 7))
-    hv = np.zeros(3)
+    y = np.zeros(3)
     zv = np.zeros(3)
-    PH = np.zeros(7)
-    K1 = np.zeros(7)
     for p in range(params.shape[0]):
         sg, sb, sa, sm, sb0 = params[p, 0], params[p, 1], params[p, 2], params[p, 3], params[p, 4]
         for s in range(starts.shape[0] - 1):
@@ -362,12 +344,12 @@ def ekf_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover 
                 an = math.sqrt(ax * ax + ay * ay + az * az)
                 if an > 0.0:
                     zv[0], zv[1], zv[2] = ax / an, ay / an, az / an
-                    _update(x, P, zv, 0.0, 1.0, (sa / an) ** 2, H, PHT, S, SI, K, IKH, T, hv)
+                    _update(x, P, zv, 0.0, 1.0, (sa / an) ** 2, H, PHT, S, SI, K, y, G, T)
                 if use_mag:
                     mx, my, mz = mag[k, 0], mag[k, 1], mag[k, 2]
                     mn = math.sqrt(mx * mx + my * my + mz * mz)
                     if mn > 0.0:
-                        _heading_update(x, P, mx / mn, my / mn, mz / mn, (sm / mn) ** 2, PH, K1, IKH, T)
+                        _heading_update(x, P, mx / mn, my / mn, mz / mn, (sm / mn) ** 2, H, K, y, G, T)
                 out[p, k, 0] = x[0]
                 out[p, k, 1] = x[1]
                 out[p, k, 2] = x[2]
@@ -383,7 +365,9 @@ _EKF_HELP = {
     "backend": "'numba' (compiled twin, default) or 'filterpy' (ExtendedKalmanFilter, slow)",
     "q0": "initial attitude w,x,y,z sensor -> ENU, or None: from the first sample",
 }
-_EKF_DEFAULTS = dict(gyr_noise=0.001, bias_noise=1e-4, acc_noise=1.0, mag_noise=1.0, bias_sigma0=0.001)
+#: default noise parameters, the one place both estimators' signatures and the kernel row read
+#: (gyr_noise rad/s/√Hz, bias_noise rad/s/√s, acc_noise m/s², mag_noise µT, bias_sigma0 rad/s)
+DEFAULTS = dict(gyr_noise=0.001, bias_noise=1e-4, acc_noise=1.0, mag_noise=1.0, bias_sigma0=0.001)
 
 
 @register_estimator("ekf")
@@ -396,8 +380,9 @@ class EKF(CompiledFilter):
     tuning = "chosen on imubench's synthetic and conformance trials (no real data)"
     kernel = staticmethod(ekf_kernel)
 
-    def __init__(self, gyr_noise: float = 0.001, bias_noise: float = 1e-4, acc_noise: float = 1.0,
-                 bias_sigma0: float = 0.001, backend: str = "numba",
+    def __init__(self, gyr_noise: float = DEFAULTS["gyr_noise"], bias_noise: float = DEFAULTS["bias_noise"],
+                 acc_noise: float = DEFAULTS["acc_noise"], bias_sigma0: float = DEFAULTS["bias_sigma0"],
+                 backend: str = "numba",
                  q0: tuple[float, float, float, float] | None = None):
         self.gyr_noise = gyr_noise
         self.bias_noise = bias_noise
@@ -407,8 +392,9 @@ class EKF(CompiledFilter):
         self.q0 = q0
 
     def kernel_row(self, p: Mapping[str, Any]) -> tuple[float, ...]:
-        row = tuple(float(p.get(k, _EKF_DEFAULTS[k])) for k in ("gyr_noise", "bias_noise", "acc_noise",
-                                                                 "mag_noise", "bias_sigma0"))
+        # the 6D filter has no mag_noise (its kernel ignores the column)
+        row = tuple(float(p.get(k, DEFAULTS[k])) for k in ("gyr_noise", "bias_noise", "acc_noise",
+                                                            "mag_noise", "bias_sigma0"))
         if not (row[0] >= 0 and row[1] >= 0 and row[2] > 0 and row[3] > 0 and row[4] >= 0):
             raise ValueError(f"{self.name}: noise parameters must be >= 0 (acc_noise, mag_noise > 0), got {row}")
         return row
@@ -442,8 +428,9 @@ class EKF9D(EKF):
     param_help = {**_EKF_HELP, "mag_noise": "magnetometer noise incl. disturbances, µT (std per axis)"}
     use_mag = True
 
-    def __init__(self, gyr_noise: float = 0.001, bias_noise: float = 1e-4, acc_noise: float = 1.0,
-                 mag_noise: float = 1.0, bias_sigma0: float = 0.001, backend: str = "numba",
+    def __init__(self, gyr_noise: float = DEFAULTS["gyr_noise"], bias_noise: float = DEFAULTS["bias_noise"],
+                 acc_noise: float = DEFAULTS["acc_noise"], mag_noise: float = DEFAULTS["mag_noise"],
+                 bias_sigma0: float = DEFAULTS["bias_sigma0"], backend: str = "numba",
                  q0: tuple[float, float, float, float] | None = None):
         super().__init__(gyr_noise=gyr_noise, bias_noise=bias_noise, acc_noise=acc_noise,
                          bias_sigma0=bias_sigma0, backend=backend, q0=q0)
