@@ -137,10 +137,11 @@ class _WindowEstimator(_LearnedBase):
         "weights": "checkpoint file, or 'shipped' for the package's weights",
         "stride": "evaluate every stride-th sample and slerp in between, samples",
         "device": "'auto' (CUDA if available), 'cpu' or 'cuda[:i]'",
-        "batch_size": "windows per forward pass",
+        "batch_size": "windows per forward pass (256: 1.2-1.7x faster on a CPU than 2048, whose activations "
+                      "cost ~10^5 page faults per call; outputs unchanged)",
     }
 
-    def __init__(self, weights: str = SHIPPED, stride: int = 2, device: str = "auto", batch_size: int = 2048):
+    def __init__(self, weights: str = SHIPPED, stride: int = 2, device: str = "auto", batch_size: int = 256):
         self.weights = weights
         self.stride = stride
         self.device = device
