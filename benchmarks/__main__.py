@@ -41,6 +41,10 @@ def main(argv: list[str] | None = None) -> int:
         for title, rows in res.get("tables", {}).items():
             print(f"\n{title}\n" + tabulate(rows, headers="keys", tablefmt="github", floatfmt=".4g"), flush=True)
     out = Path(args.out) if args.out else (None if args.quick else REPO / "benchmarks" / "results.json")
+    if out and args.only and out.exists():
+        # a partial run updates its own sections and keeps the others' last results
+        previous = json.loads(out.read_text()).get("benchmarks", {})
+        results["benchmarks"] = {**previous, **results["benchmarks"]}
     if out:
         out.write_text(json.dumps(results, indent=2, default=str))
         print(f"\nwrote {out}")

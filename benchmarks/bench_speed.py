@@ -1,0 +1,222 @@
+"""Speed where users wait (issue 17): estimate() against its raw kernel, the lock-step grid kernels
+against the scalar loop over settings, the metric pass of a grid, the EKF against its previous
+dense kernel, and the window models' batch size; each lever against the code path it replaced."""
+from __future__ import annotations
+
+import numpy as np
+
+import imubench
+from imubench.core import fastmetrics as FM
+from imubench.estimators import get_estimator
+from imubench.estimators.classical._common import initial_attitude, sample_periods
+
+from .baselines import ekf_kernel_dense
+from .common import compare, data_root
+
+TITLE = "Speed levers: estimate() overhead, grid kernels, metric pass, EKF, window-model batch"
+
+FILTERS = ("madgwick", "madgwick9d", "mahony", "mahony9d", "ekf", "ekf9d")
+GRID_AXIS = {"madgwick": "beta", "madgwick9d": "beta", "mahony": "kp", "mahony9d": "kp"}
+
+
+def _trials(quick: bool):
+    root = data_root()
+    if root is not None and not quick:
+        return imubench.load_dataset("broad", data_root=root, trials="0[1-9]_*"), "BROAD trials 01–09"
+    return imubench.load_dataset("synthetic")[:3], "synthetic trials (no real data found)"
+
+
+def _kernel_call(est, tr):
+    """The raw kernel on prepared inputs (what estimate() must cost, plus nothing)."""
+    s = tr.sensors()
+    mag = tr.mag if est.use_mag else np.zeros((0, 3))
+    dt = sample_periods(s)
+    q0 = initial_attitude(s, est.use_mag)[None, None]
+    rows = np.array([est.kernel_row(est.get_params())])
+    starts = np.array([0, tr.n])
+
+    def run():
+        out = np.empty((1, tr.n, 4))
+        est.kernel(tr.gyr, tr.acc, mag, dt, starts, q0, rows, out)
+        return out
+    return run
+
+
+def _fortran_call(est, tr):
+    """The previous path: Fortran-ordered trial arrays, copied to C order on every call."""
+    f = [np.asfortranarray(a) for a in (tr.gyr, tr.acc, tr.mag if est.use_mag else np.zeros((0, 3)))]
+    s = tr.sensors()
+
+    def run():
+        gyr, acc, mag = (np.ascontiguousarray(a) for a in f)
+        out = np.empty((1, tr.n, 4))
+        est.kernel(gyr, acc, mag, sample_periods(s), np.array([0, tr.n]), initial_attitude(s, est.use_mag)[None, None],
+                   np.array([est.kernel_row(est.get_params())]), out)
+        return out
+    return run
+
+
+def estimate_overhead(trials, repeats: int) -> list[dict]:
+    rows = []
+    for name in FILTERS:
+        est = get_estimator(name)
+        raw = [_kernel_call(est, tr) for tr in trials]
+        old = [_fortran_call(est, tr) for tr in trials]
+        t = compare({"kernel": lambda: [r() for r in raw],
+                     "estimate()": lambda e=est: [e.estimate(tr) for tr in trials],
+                     "previous (F-order copies)": lambda: [r() for r in old]}, repeats=repeats)
+        k = t["kernel"]["median_s"]
+        rows.append({"filter": name, "kernel s": k, "estimate() s": t["estimate()"]["median_s"],
+                     "estimate() / kernel speed": k / t["estimate()"]["median_s"],
+                     "previous / kernel speed": k / t["previous (F-order copies)"]["median_s"]})
+    return rows
+
+
+def grid_kernels(trials, repeats: int, n_set: int = 30) -> list[dict]:
+    rows = []
+    gyr = np.concatenate([t.gyr for t in trials])
+    acc = np.concatenate([t.acc for t in trials])
+    mag9 = np.concatenate([t.mag for t in trials])
+    n = len(gyr)
+    dt = np.concatenate([sample_periods(t.sensors()) for t in trials])
+    starts = np.concatenate([[0], np.cumsum([t.n for t in trials])]).astype(np.int64)
+    for name, axis in GRID_AXIS.items():
+        est = get_estimator(name)
+        mag = mag9 if est.use_mag else np.zeros((0, 3))
+        settings = [{axis: v} for v in np.linspace(0.01, 0.3 if axis == "beta" else 3.0, n_set)]
+        prm = np.array([est.kernel_row({**est.get_params(), **s}) for s in settings])
+        q0 = np.stack([np.stack([initial_attitude(t.sensors(), est.use_mag) for t in trials])] * n_set)
+        aos, soa = np.empty((n_set, n, 4)), np.empty((n, 4, n_set))
+        t = compare({"scalar": lambda: est.kernel(gyr, acc, mag, dt, starts, q0, prm, aos),
+                     "lock-step": lambda: est.grid_kernel(gyr, acc, mag, dt, starts, q0, prm, soa)}, repeats=repeats)
+        same = bool(np.array_equal(aos.view(np.int64), np.ascontiguousarray(soa.transpose(2, 0, 1)).view(np.int64)))
+        upd = n_set * n
+        rows.append({"filter": name, "settings": n_set, "samples": n,
+                     "scalar loop M updates/s": upd / t["scalar"]["median_s"] / 1e6,
+                     "lock-step M updates/s": upd / t["lock-step"]["median_s"] / 1e6,
+                     "speed-up": t["scalar"]["median_s"] / t["lock-step"]["median_s"], "bit-identical": same})
+    return rows
+
+
+def metric_pass(trials, repeats: int, n_set: int = 30) -> list[dict]:
+    est = get_estimator("madgwick")
+    metrics = ("inclination", "total_aligned")
+    want = np.array([m in metrics for m in FM.FAST_METRICS])
+    rows = []
+    for tr in trials[:3]:
+        view = est.estimate_grid([tr], [{"beta": b} for b in np.linspace(0.01, 0.3, n_set)])[0]
+        mask = np.ascontiguousarray(tr.eval_mask & np.all(np.isfinite(tr.quat_ref), axis=1))
+        ref = np.where(mask[:, None], tr.quat_ref, 0.0)
+
+        def previous():
+            out, off = np.empty((n_set, 5)), np.empty(n_set)
+            FM._grid_metrics(np.ascontiguousarray(view), ref, mask, want, out, off)
+            return out
+        t = compare({"previous": previous, "now": lambda: FM.grid_metrics(view, tr.quat_ref, tr.eval_mask, metrics)},
+                    repeats=repeats)
+        same = bool(np.array_equal(previous(), FM.grid_metrics(view, tr.quat_ref, tr.eval_mask, metrics), equal_nan=True))
+        rows.append({"trial": tr.name, "settings": n_set, "samples": tr.n,
+                     "numpy copy + pass s": t["previous"]["median_s"], "compiled reorder + pass s": t["now"]["median_s"],
+                     "speed-up": t["previous"]["median_s"] / t["now"]["median_s"], "identical": same})
+    return rows
+
+
+def ekf(trials, repeats: int) -> list[dict]:
+    rows = []
+    gyr = np.concatenate([t.gyr for t in trials])
+    acc = np.concatenate([t.acc for t in trials])
+    n = len(gyr)
+    dt = np.concatenate([sample_periods(t.sensors()) for t in trials])
+    starts = np.concatenate([[0], np.cumsum([t.n for t in trials])]).astype(np.int64)
+    for name in ("ekf", "ekf9d"):
+        est = get_estimator(name)
+        mag = np.concatenate([t.mag for t in trials]) if est.use_mag else np.zeros((0, 3))
+        q0 = np.stack([initial_attitude(t.sensors(), est.use_mag) for t in trials])[None]
+        prm = np.array([est.kernel_row(est.get_params())])
+        a, b = np.empty((1, n, 4)), np.empty((1, n, 4))
+        t = compare({"dense": lambda: ekf_kernel_dense(gyr, acc, mag, dt, starts, q0, prm, a),
+                     "now": lambda: est.kernel(gyr, acc, mag, dt, starts, q0, prm, b)}, repeats=repeats)
+        rows.append({"filter": name, "samples": n, "previous M samples/s": n / t["dense"]["median_s"] / 1e6,
+                     "now M samples/s": n / t["now"]["median_s"] / 1e6,
+                     "speed-up": t["dense"]["median_s"] / t["now"]["median_s"],
+                     "max |Δq|": float(np.max(np.abs(a - b)))})
+    return rows
+
+
+def window_batch(trials, repeats: int, quick: bool) -> list[dict]:
+    import torch
+    tr = trials[-1]
+    n = min(tr.n, 600 if quick else 5714)
+    c = slice(0, n)
+    tr = tr.replace(t=tr.t[c], gyr=tr.gyr[c], acc=tr.acc[c], mag=None, quat_ref=tr.quat_ref[c],
+                    eval_mask=tr.eval_mask[c])
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    rows = []
+    try:
+        for name in ("modela", "modelb", "modelc"):
+            old, new = get_estimator(name, batch_size=2048), get_estimator(name)
+            t = compare({"2048": lambda: old.estimate(tr), "default": lambda: new.estimate(tr)},
+                        repeats=max(1, repeats - 2))
+            rows.append({"estimator": name, "samples": n, "batch 2048 samples/s": n / t["2048"]["median_s"],
+                         f"batch {new.batch_size} samples/s": n / t["default"]["median_s"],
+                         "speed-up": t["2048"]["median_s"] / t["default"]["median_s"],
+                         "max |Δq|": float(np.max(np.abs(old.estimate(tr) - new.estimate(tr))))})
+    finally:
+        torch.set_num_threads(threads)
+    return rows
+
+
+def tune_wall(repeats: int) -> list[dict]:
+    """`imubench tune` as a user runs it (a new process: imports, data loading, numba's on-disk cache)."""
+    import subprocess
+    import sys
+    import time
+
+    root = data_root()
+    if root is None:
+        return []
+    cmd = [sys.executable, "-c", "from imubench.cli import main; main()", "tune", "--estimator", "madgwick", "--datasets", "broad",
+           "--grid", "beta=0.01:0.30:30", "--data-root", str(root)]
+    subprocess.run(cmd, check=True, capture_output=True)          # warm numba's cache
+    walls = []
+    for _ in range(max(1, repeats - 2)):
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True)
+        walls.append(time.perf_counter() - t0)
+    return [{"command": "imubench tune --estimator madgwick --datasets broad --grid beta=0.01:0.30:30",
+             "runs": len(walls), "median wall s": float(np.median(walls)), "min wall s": min(walls)}]
+
+
+def run(quick: bool = False) -> dict:
+    trials, src = _trials(quick)
+    repeats = 1 if quick else 5
+    tables = {
+        f"estimate() against its raw kernel, {src} (sum over the trials)": estimate_overhead(trials, repeats),
+        f"Parameter grids: lock-step kernel against the scalar loop over settings, {src} in one call":
+            grid_kernels(trials, repeats),
+        "Metric pass of a 30-setting grid (inclination, total_aligned) on a lock-step kernel's output":
+            metric_pass(trials, repeats),
+        f"EKF twin against its previous dense kernel (benchmarks/baselines.py), {src}": ekf(trials, repeats),
+        "Models A/B/C: windows per forward pass (stride 2, one torch thread)": window_batch(trials, repeats, quick),
+    }
+    if not quick:
+        tables["`imubench tune`, 30 β × 24 BROAD trials, new process, warm numba cache"] = tune_wall(repeats)
+    notes = [
+        "C-contiguous trials: the Trial schema copies every array to C order once, at construction; before, "
+        "BROAD's MAT/HDF5 arrays were Fortran-ordered and estimate() copied them on every call ('previous').",
+        "initial attitude in compiled scalar code (tilt bit-identical, TRIAD to 2 ulp) instead of ~15 numpy calls.",
+        "lock-step grid kernels: all settings stepped together, settings innermost, error_model='numpy' "
+        "(no zero-division branch), the per-setting gradient threshold as a select; one inlined step function "
+        "shared with the scalar kernel, so the output is bit-identical (column 'bit-identical').",
+        "metric pass: a grid kernel's (N, 4, P) output is reordered by a compiled copy (numpy's copy of the "
+        "transposed view is several times slower); the per-setting pass is unchanged (same bits).",
+        "EKF: one Joseph-update helper for both updates that skips the identity and zero blocks of I − K H "
+        "(H is zero in the bias columns); 6D bit-identical, 9D to 1e-14, filterpy twin to 1e-9 (tests).",
+        "window models: 256 windows per forward pass instead of 2048 (the large batch's activations cost "
+        "~10^5 minor page faults per call); identical output.",
+        "all ratios: medians of runs in alternation in one process; the machine was heavily loaded "
+        "(load average 7-14 on 2 cores) when these numbers were taken, so absolute rates are far below an idle "
+        "machine's and the ratios are noisy.",
+    ]
+    return {"title": TITLE, "description": __doc__.strip().splitlines()[0], "tables": tables, "notes": notes}
