@@ -57,3 +57,26 @@ def test_9d_estimates_equal_those_from_the_numpy_initialisation(synthetic_trials
     for tr in synthetic_trials[:4]:
         old = get_estimator(name, q0=tuple(numpy_triad(tr.acc[0], tr.mag[0]))).estimate(tr)
         assert np.max(np.abs(est.estimate(tr) - old)) < 1e-12
+
+
+def test_sample_periods_are_remembered_per_trial_and_forgotten_with_it(synthetic_trials):
+    import gc
+
+    from imubench.estimators.classical import _common
+
+    tr = synthetic_trials[2].replace(name="periods")
+    first = _common.sample_periods(tr.sensors())
+    assert _common.sample_periods(tr.sensors()) is first and not first.flags.writeable
+    assert np.array_equal(first, np.full(tr.n, 1.0 / tr.fs))
+    # another rate for the same timestamps is computed anew
+    from imubench.core.trial import Sensors
+    doubled = Sensors(t=tr.t, fs=tr.fs * 2, gyr=tr.gyr, acc=tr.acc, mag=None, uniform=False)
+    assert np.array_equal(_common.sample_periods(doubled), doubled.dt)
+    # writable time arrays are never remembered
+    t = np.arange(10) / 100.0
+    s = Sensors(t=t, fs=100.0, gyr=np.zeros((10, 3)), acc=np.zeros((10, 3)), mag=None, uniform=True)
+    assert _common.sample_periods(s) is not _common.sample_periods(s)
+    key = id(tr.t)
+    del tr, first, doubled
+    gc.collect()
+    assert key not in _common._PERIODS

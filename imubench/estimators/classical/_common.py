@@ -27,6 +27,7 @@ from __future__ import annotations
 from typing import Any, Callable, ClassVar, Mapping, Sequence
 
 import math
+import weakref
 
 import numba
 import numpy as np
@@ -70,16 +71,31 @@ def unit3(x, y, z):  # pragma: no cover - compiled
     return x, y, z, False
 
 
+#: id(t) -> (weak reference to t, fs, periods): sample_periods of read-only time arrays
+_PERIODS: dict[int, tuple[weakref.ref, float, np.ndarray]] = {}
+
+
 def sample_periods(s: Sensors) -> np.ndarray:
     """Per-sample period (N,), s, for the filter updates.
 
     The nominal period ``1/fs`` for every sample when all timestamp intervals agree with it
     to 1 ppm (removes timestamp rounding noise, as reference implementations with a fixed
     sampling rate do), otherwise the measured intervals ``Sensors.dt``.
+
+    Remembered per read-only ``t`` (a Trial's: it cannot change) while that array lives, so
+    repeated estimates of a trial skip the check and the allocation (~7 % of a Madgwick run);
+    the result is read-only.
     """
-    if _intervals_match(s.t, float(s.fs), UNIFORM_RTOL):
-        return np.full(s.n, 1.0 / s.fs)
-    return np.ascontiguousarray(s.dt)
+    t, fs = s.t, float(s.fs)
+    hit = _PERIODS.get(id(t))
+    if hit is not None and hit[0]() is t and hit[1] == fs and not t.flags.writeable:
+        return hit[2]
+    dt = np.full(s.n, 1.0 / fs) if _intervals_match(t, fs, UNIFORM_RTOL) else np.ascontiguousarray(s.dt)
+    if not t.flags.writeable:
+        dt.setflags(write=False)
+        key = id(t)
+        _PERIODS[key] = (weakref.ref(t, lambda _, k=key: _PERIODS.pop(k, None)), fs, dt)
+    return dt
 
 
 @numba.njit(cache=True)
