@@ -128,23 +128,41 @@ def _grid_metrics(q_est, q_ref, mask, want, out, offsets):  # pragma: no cover -
             out[p, j] = r2d * math.sqrt(sums[j] / cnt) if want[j] else np.nan
 
 
+@njit()
+def _settings_outermost(soa, out):  # pragma: no cover - compiled
+    """``out[p, k, c] = soa[k, c, p]``: (N, 4, P) -> (P, N, 4), reading the source in order
+    (P sequential write streams); numpy's copy of the transposed view walks the source with
+    a stride of 4P and is ~6x slower."""
+    for k in range(soa.shape[0]):
+        for c in range(4):
+            for p in range(soa.shape[2]):
+                out[p, k, c] = soa[k, c, p]
+
+
 def grid_metrics(q_est: np.ndarray, q_ref: np.ndarray, eval_mask: np.ndarray,
                  metrics: tuple[str, ...] = FAST_METRICS) -> np.ndarray:
     """RMSE (deg) of estimates (P, N, 4) against a reference (N, 4): (P, 5) in the order of
     :data:`FAST_METRICS`, NaN in the columns not asked for in ``metrics``. Samples count where
     ``eval_mask`` and the reference is finite; a setting with any non-finite estimate row gets
-    NaN everywhere (``evaluate`` would refuse it)."""
+    NaN everywhere (``evaluate`` would refuse it). Estimates that are a (P, N, 4) view of an
+    (N, 4, P) array (``estimate_grid`` of the lock-step kernels) are reordered by a compiled copy."""
     unknown = set(metrics) - set(FAST_METRICS)
     if unknown:
         raise ValueError(f"no compiled metric {sorted(unknown)}; available: {', '.join(FAST_METRICS)}")
-    q_est = np.ascontiguousarray(q_est, dtype=np.float64)
-    if q_est.ndim == 2:
-        q_est = q_est[None]
+    if np.ndim(q_est) == 2:
+        q_est = np.asarray(q_est)[None]
     q_ref = np.ascontiguousarray(q_ref, dtype=np.float64)
     mask = np.ascontiguousarray(np.asarray(eval_mask, bool) & np.all(np.isfinite(q_ref), axis=1))
     want = np.array([m in metrics for m in FAST_METRICS])
     out = np.empty((q_est.shape[0], len(FAST_METRICS)))
     offsets = np.empty(q_est.shape[0])
+    soa = np.asarray(q_est).transpose(1, 2, 0)
+    if q_est.shape[0] > 1 and soa.flags.c_contiguous and soa.dtype == np.float64:
+        # a grid kernel's (N, 4, P) output seen as (P, N, 4): one pass per setting needs its
+        # samples contiguous; the compiled copy is a small fraction of the pass
+        q_est = np.empty(q_est.shape)
+        _settings_outermost(soa, q_est)
+    q_est = np.ascontiguousarray(q_est, dtype=np.float64)
     _grid_metrics(q_est, np.where(mask[:, None], q_ref, 0.0), mask, want, out, offsets)
     return out
 

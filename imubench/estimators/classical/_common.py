@@ -14,6 +14,12 @@ trials and many parameter settings run in a single call (grid searches)::
 - ``out`` (P, N, 4): written by the kernel; ``out[p, k]`` is the attitude after the update
   with sample ``k`` (sample 0 included), sensor -> ENU.
 
+A filter may add a *grid kernel* with the same arguments except ``out`` (N, 4, P): all
+settings stepped in lock-step, settings innermost, so that the P independent recursions fill
+the vector lanes (a single setting is one serial dependency chain that no compiler can
+vectorise). Grid and scalar kernel call one inlined step function, so they compute the same
+bits; ``estimate_grid`` hands the grid kernel's output out as (P, N, 4) views.
+
 The kernels keep no state between calls and never read ``out``.
 """
 from __future__ import annotations
@@ -21,6 +27,7 @@ from __future__ import annotations
 from typing import Any, Callable, ClassVar, Mapping, Sequence
 
 import math
+import weakref
 
 import numpy as np
 
@@ -31,7 +38,7 @@ from ...core.trial import Sensors
 from ..base import Estimator, EstimatorInputError
 
 __all__ = ["CompiledFilter", "sample_periods", "initial_attitude", "quat_from_acc_mag", "check_q0", "as_bool",
-           "exp_half_step"]
+           "exp_half_step", "tilt_q0", "triad_q0", "unit3"]
 
 #: relative agreement (1 ppm) below which measured sample intervals are replaced by 1/fs
 UNIFORM_RTOL = 1e-6
@@ -56,16 +63,41 @@ def exp_half_step(gx, gy, gz, h):  # pragma: no cover - compiled
     return c, sc * gx, sc * gy, sc * gz
 
 
+@njit(fastmath=False, error_model="numpy", inline="always")
+def unit3(x, y, z):  # pragma: no cover - compiled
+    """``(x, y, z) / |(x, y, z)|`` and whether the norm is > 0 (else the input unchanged)."""
+    n = math.sqrt(x * x + y * y + z * z)
+    if n > 0.0:
+        inv = 1.0 / n
+        return x * inv, y * inv, z * inv, True
+    return x, y, z, False
+
+
+#: id(t) -> (weak reference to t, fs, periods): sample_periods of read-only time arrays
+_PERIODS: dict[int, tuple[weakref.ref, float, np.ndarray]] = {}
+
+
 def sample_periods(s: Sensors) -> np.ndarray:
     """Per-sample period (N,), s, for the filter updates.
 
     The nominal period ``1/fs`` for every sample when all timestamp intervals agree with it
     to 1 ppm (removes timestamp rounding noise, as reference implementations with a fixed
     sampling rate do), otherwise the measured intervals ``Sensors.dt``.
+
+    Remembered per read-only ``t`` (a Trial's: it cannot change) while that array lives, so
+    repeated estimates of a trial skip the check and the allocation (~7 % of a Madgwick run);
+    the result is read-only.
     """
-    if _intervals_match(s.t, float(s.fs), UNIFORM_RTOL):
-        return np.full(s.n, 1.0 / s.fs)
-    return np.ascontiguousarray(s.dt)
+    t, fs = s.t, float(s.fs)
+    hit = _PERIODS.get(id(t))
+    if hit is not None and hit[0]() is t and hit[1] == fs and not t.flags.writeable:
+        return hit[2]
+    dt = np.full(s.n, 1.0 / fs) if _intervals_match(t, fs, UNIFORM_RTOL) else np.ascontiguousarray(s.dt)
+    if not t.flags.writeable:
+        dt.setflags(write=False)
+        key = id(t)
+        _PERIODS[key] = (weakref.ref(t, lambda _, k=key: _PERIODS.pop(k, None)), fs, dt)
+    return dt
 
 
 @njit()
@@ -77,21 +109,84 @@ def _intervals_match(t, fs, rtol):  # pragma: no cover - compiled
     return True
 
 
-def quat_from_acc_mag(acc: np.ndarray, mag: np.ndarray) -> np.ndarray:
-    """Sensor -> ENU quaternion (4,) from one accelerometer (m/s²) and magnetometer sample.
+@njit(error_model="numpy")
+def tilt_q0(ax, ay, az):  # pragma: no cover - compiled
+    """Sensor -> ENU quaternion ``(w, x, y, z)`` turning one specific-force sample (m/s²)
+    onto up: the shortest arc, bit-identical to ``floors.tilt_from_acc`` (the same
+    operations on scalars, without numpy's per-call overhead, which costs more than the
+    kernel on a short trial). NaN for a zero sample."""
+    n = math.sqrt(ax * ax + ay * ay + az * az)
+    ax, ay, az = ax / n, ay / n, az / n
+    # a · up and a × up with up = (0, 0, 1), spelled out as numpy evaluates them (the
+    # products with 0 and 1 stay: they decide the signs of zeros)
+    w = 1.0 + (ax * 0.0 + ay * 0.0 + az * 1.0)
+    c0 = ay * 1.0 - az * 0.0
+    c1 = az * 0.0 - ax * 1.0
+    c2 = ax * 0.0 - ay * 0.0
+    if w < 1e-12:  # antiparallel: a half turn about an axis orthogonal to a
+        w = 0.0
+        c0 = ay * 0.0 - az * 0.0
+        c1 = az * 1.0 - ax * 0.0
+        c2 = ax * 0.0 - ay * 1.0
+        if math.sqrt(c0 * c0 + c1 * c1 + c2 * c2) < 1e-6:
+            c0 = ay * 0.0 - az * 1.0
+            c1 = az * 0.0 - ax * 0.0
+            c2 = ax * 1.0 - ay * 0.0
+    m = math.sqrt(w * w + c0 * c0 + c1 * c1 + c2 * c2)
+    if not m > 0.0:
+        return np.nan, np.nan, np.nan, np.nan
+    return w / m, c0 / m, c1 / m, c2 / m
 
-    Up is the specific-force direction, east is ``mag × up``, north ``up × east`` (TRIAD
-    with gravity as the primary vector); the rows of the sensor -> earth matrix are the earth
-    axes in sensor coordinates.
-    """
-    up = np.asarray(acc, float) / np.linalg.norm(acc)
-    east = np.cross(mag, up)
-    ne = np.linalg.norm(east)
-    if not ne > 0:  # magnetometer parallel to gravity (or zero): heading unobservable
-        return tilt_from_acc(up)
-    east = east / ne
-    north = np.cross(up, east)
-    return Q.from_matrix(np.stack([east, north, up]))
+
+@njit(error_model="numpy")
+def triad_q0(ax, ay, az, mx, my, mz):  # pragma: no cover - compiled
+    """Sensor -> ENU quaternion ``(w, x, y, z)``, ``w >= 0``, from one accelerometer (m/s²)
+    and magnetometer sample: up is the specific-force direction, east ``mag × up``, north
+    ``up × east`` (TRIAD with gravity as the primary vector); the rows of the sensor -> earth
+    matrix are the earth axes in sensor coordinates; the quaternion by Shepperd's method (the
+    largest of trace and diagonal picks the branch, as ``core.quat.from_matrix``).
+    Magnetometer parallel to gravity (or zero): heading unobservable, the tilt of ``up``."""
+    n = math.sqrt(ax * ax + ay * ay + az * az)
+    ux, uy, uz = ax / n, ay / n, az / n
+    ex = my * uz - mz * uy
+    ey = mz * ux - mx * uz
+    ez = mx * uy - my * ux
+    ne = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if not ne > 0.0:
+        return tilt_q0(ux, uy, uz)
+    ex, ey, ez = ex / ne, ey / ne, ez / ne
+    nx = uy * ez - uz * ey
+    ny = uz * ex - ux * ez
+    nz = ux * ey - uy * ex
+    # R = [[ex, ey, ez], [nx, ny, nz], [ux, uy, uz]]
+    tr = ex + ny + uz
+    best, top = 0, tr
+    if ex > top:
+        best, top = 1, ex
+    if ny > top:
+        best, top = 2, ny
+    if uz > top:
+        best = 3
+    if best == 0:
+        w, x, y, z = 1.0 + tr, uy - nz, ez - ux, nx - ey
+    elif best == 1:
+        w, x, y, z = uy - nz, 1.0 + ex - ny - uz, ey + nx, ez + ux
+    elif best == 2:
+        w, x, y, z = ez - ux, ey + nx, 1.0 - ex + ny - uz, nz + uy
+    else:
+        w, x, y, z = nx - ey, ez + ux, nz + uy, 1.0 - ex - ny + uz
+    m = math.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0.0:
+        m = -m
+    return w / m, x / m, y / m, z / m
+
+
+def quat_from_acc_mag(acc: np.ndarray, mag: np.ndarray) -> np.ndarray:
+    """Sensor -> ENU quaternion (4,) from one accelerometer (m/s²) and magnetometer sample
+    (TRIAD, see :func:`triad_q0`)."""
+    a = np.asarray(acc, dtype=np.float64)
+    m = np.asarray(mag, dtype=np.float64)
+    return np.array(triad_q0(float(a[0]), float(a[1]), float(a[2]), float(m[0]), float(m[1]), float(m[2])))
 
 
 def as_bool(v: Any) -> bool:
@@ -137,7 +232,8 @@ def initial_attitude(s: Sensors, use_mag: bool, q0: Any = None) -> np.ndarray:
         return given
     if use_mag and s.mag is not None:
         return quat_from_acc_mag(s.acc[0], s.mag[0])
-    return tilt_from_acc(s.acc[0])
+    a = s.acc[0]
+    return np.array(tilt_q0(float(a[0]), float(a[1]), float(a[2])))
 
 
 class CompiledFilter(Estimator):
@@ -149,6 +245,8 @@ class CompiledFilter(Estimator):
     """
 
     kernel: ClassVar[Callable[..., None]]
+    #: the same filter stepping all settings in lock-step, ``out`` (N, 4, P); used when P > 1
+    grid_kernel: ClassVar[Callable[..., None] | None] = None
     use_mag: ClassVar[bool] = False
 
     def kernel_row(self, params: Mapping[str, Any]) -> tuple[float, ...]:
@@ -182,6 +280,11 @@ class CompiledFilter(Estimator):
                     q0[i, j] = default
                 else:
                     q0[i, j] = initial_attitude(s, use_mag, p["q0"])
+        if self.grid_kernel is not None and len(params) > 1:
+            # settings innermost: (N, 4, P), handed out as (P, N, 4) views without a copy
+            soa = np.empty((int(starts[-1]), 4, len(params)))
+            self.grid_kernel(gyr, acc, mag, dt, starts, q0, rows, soa)
+            return [soa[starts[j]:starts[j + 1]].transpose(2, 0, 1) for j in range(len(sensors))]
         out = np.empty((len(params), int(starts[-1]), 4))
         self.kernel(gyr, acc, mag, dt, starts, q0, rows, out)
         return [out[:, starts[j]:starts[j + 1]] for j in range(len(sensors))]
