@@ -6,8 +6,15 @@ from pathlib import Path
 
 import click
 
-from ..report.baseline import (DEFAULT_ABS_TOLERANCE, DEFAULT_TOLERANCE, check_run, make_baseline, read_baseline,
-                               render_check, write_baseline)
+from ..report.baseline import (
+    DEFAULT_ABS_TOLERANCE,
+    DEFAULT_TOLERANCE,
+    check_run,
+    make_baseline,
+    read_baseline,
+    render_check,
+    write_baseline,
+)
 from ..runner.rundir import read_run
 from .common import EXIT_CHECK_FAILED, user_errors
 

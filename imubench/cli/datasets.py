@@ -12,8 +12,8 @@ from ..datasets.fetch import Download, FetchError, fetch_dataset
 from ..datasets.table import FILLS, FORMATS
 from ..datasets.table_entry import add_table_entry
 from ..datasets.verify import verify_dataset
-from .common import CATALOG, EXIT_CHECK_FAILED, console, err_console, user_errors
 from ..report.terminal import print_table
+from .common import CATALOG, EXIT_CHECK_FAILED, console, err_console, user_errors
 
 DATA_ROOT = click.option("--data-root", type=click.Path(file_okay=False), default=None,
                          help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")

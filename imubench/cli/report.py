@@ -11,9 +11,9 @@ from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from ..report import BY, FORMATS, build_tables, render, rich_tables, write_boxplots
 from ..report.tables import select_rows
+from ..report.terminal import print_table
 from ..runner.rundir import METRICS_CSV, read_metrics
 from .common import CATALOG, EXIT_JOBS_FAILED, console, csv_list, plugin_option, user_errors
-from ..report.terminal import print_table
 
 EXTENSIONS = {".md": "markdown", ".markdown": "markdown", ".tex": "latex", ".csv": "csv", ".json": "json",
               ".txt": "terminal", ".html": "html", ".htm": "html"}

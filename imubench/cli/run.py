@@ -12,11 +12,21 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from ..core.metrics import METRICS
 from ..report.render import rich_tables
 from ..report.tables import build_tables
+from ..report.terminal import print_table
 from ..runner.api import RunInterrupted, run
 from ..runner.executors import EXECUTORS
-from .common import (CATALOG, EXIT_INTERRUPTED, EXIT_JOBS_FAILED, command_line, console, csv_list, err_console, plugin_option, run_params,
-                     user_errors)
-from ..report.terminal import print_table
+from .common import (
+    CATALOG,
+    EXIT_INTERRUPTED,
+    EXIT_JOBS_FAILED,
+    command_line,
+    console,
+    csv_list,
+    err_console,
+    plugin_option,
+    run_params,
+    user_errors,
+)
 
 
 @click.command("run")

@@ -6,12 +6,12 @@ from rich.table import Table
 from tabulate import tabulate
 
 from ..core.metrics import METRICS
+from ..report.terminal import print_table
 from ..runner.executors import EXECUTORS
 from ..runner.rundir import SWEEP_CSV, SWEEP_MD
 from ..runner.store import atomic_write_text
 from ..sweep import sweep
 from .common import CATALOG, command_line, console, csv_list, plugin_option, run_params, user_errors
-from ..report.terminal import print_table
 
 
 @click.command("sweep")

@@ -8,8 +8,8 @@ import click
 from rich.table import Table
 
 from ..core.metrics import METRICS
-from .common import CATALOG, console, csv_list, err_console, plugin_option, user_errors
 from ..report.terminal import print_table
+from .common import CATALOG, console, csv_list, err_console, plugin_option, user_errors
 
 
 def _fixed_params(estimator: str, items: tuple[str, ...]) -> dict:

@@ -84,11 +84,12 @@ def from_matrix(R: np.ndarray) -> np.ndarray:
     R = np.asarray(R, dtype=float)
     m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
     tr = m00 + m11 + m22
+    r01, r02, r10, r12, r20, r21 = (R[..., i, j] for i, j in ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1)))
     cand = np.stack([
-        np.stack([1 + tr, R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1),
-        np.stack([R[..., 2, 1] - R[..., 1, 2], 1 + m00 - m11 - m22, R[..., 0, 1] + R[..., 1, 0], R[..., 0, 2] + R[..., 2, 0]], -1),
-        np.stack([R[..., 0, 2] - R[..., 2, 0], R[..., 0, 1] + R[..., 1, 0], 1 - m00 + m11 - m22, R[..., 1, 2] + R[..., 2, 1]], -1),
-        np.stack([R[..., 1, 0] - R[..., 0, 1], R[..., 0, 2] + R[..., 2, 0], R[..., 1, 2] + R[..., 2, 1], 1 - m00 - m11 + m22], -1),
+        np.stack([1 + tr, r21 - r12, r02 - r20, r10 - r01], -1),
+        np.stack([r21 - r12, 1 + m00 - m11 - m22, r01 + r10, r02 + r20], -1),
+        np.stack([r02 - r20, r01 + r10, 1 - m00 + m11 - m22, r12 + r21], -1),
+        np.stack([r10 - r01, r02 + r20, r12 + r21, 1 - m00 - m11 + m22], -1),
     ], axis=-2)
     best = np.argmax(np.stack([tr, m00, m11, m22], -1), axis=-1)
     q = np.take_along_axis(cand, best[..., None, None], axis=-2)[..., 0, :]

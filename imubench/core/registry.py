@@ -11,8 +11,9 @@ valid ones; a plugin is checked against the base class when it is first used.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from importlib.metadata import entry_points
-from typing import Callable, Generic, TypeVar
+from typing import Generic, TypeVar
 
 from .errors import UsageError
 from .names import UnknownNameError, canonical_name

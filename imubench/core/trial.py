@@ -204,7 +204,7 @@ class Trial:
         """The estimator's view: sensor data only (no reference)."""
         return Sensors(t=self.t, fs=self.fs, gyr=self.gyr, acc=self.acc, mag=self.mag, uniform=self.uniform)
 
-    def replace(self, **changes: Any) -> "Trial":
+    def replace(self, **changes: Any) -> Trial:
         """A validated copy with some fields changed."""
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.init}
         fields.update(changes)

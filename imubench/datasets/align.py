@@ -25,7 +25,6 @@ import numpy as np
 from ..core import quat as Q
 from ..core.constants import NOMINAL_GRAVITY
 
-
 __all__ = ["reference_rate", "kabsch", "gyro_attitude", "reference_outliers", "estimate_body_alignment",
            "estimate_level", "consistency", "slerp_resample"]
 

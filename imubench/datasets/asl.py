@@ -3,7 +3,8 @@ format: ``<sequence>/mav0/imu0/data.csv`` and a ground-truth table, with nanosec
 
 ``imu0/data.csv``::
 
-    #timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]
+    #timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],
+    a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]          (one line in the file)
 
 Ground truth: EuRoC ``state_groundtruth_estimate0/data.csv`` (``#timestamp, p_RS_R_x [m], …,
 q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z [], v_RS_R_…, b_w_RS_S_…, b_a_RS_S_…``), the IMU body's

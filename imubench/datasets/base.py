@@ -13,12 +13,13 @@ from __future__ import annotations
 import fnmatch
 import hashlib
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, ClassVar
+from typing import ClassVar
 
-from ..core.trial import Trial
 from ..core.names import UnknownNameError, canonical_name
 from ..core.registry import Registry
+from ..core.trial import Trial
 
 __all__ = [
     "DatasetAdapter", "DataNotFoundError", "DatasetFormatError", "register_dataset", "get_dataset", "list_datasets",

@@ -1,4 +1,12 @@
 """Imports the modules that register imubench's own dataset adapters."""
-from . import synthetic  # noqa: F401
-from . import asl, broad, oxiod, repoimu, ridi, ronin, sassari  # noqa: F401
-from . import table  # noqa: F401
+from . import (  # noqa: F401
+    asl,
+    broad,
+    oxiod,
+    repoimu,
+    ridi,
+    ronin,
+    sassari,
+    synthetic,  # noqa: F401
+    table,  # noqa: F401
+)

@@ -59,7 +59,8 @@ def dataset_info(name: str, data_root: str | os.PathLike | None = None) -> dict[
     return info
 
 
-def trial_rows(name: str, data_root: str | os.PathLike | None = None, pattern: str | None = None) -> list[dict[str, Any]]:
+def trial_rows(name: str, data_root: str | os.PathLike | None = None,
+               pattern: str | None = None) -> list[dict[str, Any]]:
     """One record per trial (loaded): number, tags, samples, duration, rate, sensors, reference."""
     ad = get_dataset(name, data_root)
     split_of: dict[str, list[str]] = {}

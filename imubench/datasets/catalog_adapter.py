@@ -9,9 +9,10 @@ import fnmatch
 import hashlib
 import os
 import re
+from collections.abc import Iterable
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from .base import DataNotFoundError, DatasetAdapter
 from .config import dataset_entry, entry_catalog, resolve_entry_path
@@ -53,7 +54,7 @@ class CatalogAdapter(DatasetAdapter):
         opts.update(options)
         self.options = opts
 
-    def with_options(self, **options: Any) -> "CatalogAdapter":
+    def with_options(self, **options: Any) -> CatalogAdapter:
         """A new adapter on the same data root with some options changed."""
         return type(self)(self.data_root, name=self.name, **{**self.options, **options})
 

@@ -36,9 +36,10 @@ import urllib.parse
 import urllib.request
 import zipfile
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
-from typing import Any, Callable
+from typing import Any
 
 from .base import DataNotFoundError, get_dataset, resolve_data_root
 from .config import dataset_entry
@@ -82,7 +83,7 @@ class Download:
     extract: bool = True
 
     @classmethod
-    def from_entry(cls, e: dict[str, Any]) -> "Download":
+    def from_entry(cls, e: dict[str, Any]) -> Download:
         unknown = set(e) - {"url", "sha256", "strip", "dest", "extract"}
         if unknown or "url" not in e:
             raise ValueError(f"datasets.toml download entry {e!r}: needs 'url'; unknown keys {sorted(unknown)}")
@@ -97,8 +98,7 @@ class Download:
 
 # -- download -------------------------------------------------------------------------------------
 def _progress(enabled: bool):
-    from rich.progress import (BarColumn, DownloadColumn, Progress, TextColumn, TimeRemainingColumn,
-                               TransferSpeedColumn)
+    from rich.progress import BarColumn, DownloadColumn, Progress, TextColumn, TimeRemainingColumn, TransferSpeedColumn
     return Progress(TextColumn("{task.description}"), BarColumn(), DownloadColumn(), TransferSpeedColumn(),
                     TimeRemainingColumn(), disable=not enabled, transient=False)
 

@@ -8,8 +8,9 @@ from __future__ import annotations
 import hashlib
 import os
 import re
+from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,7 +19,8 @@ from .base import DataNotFoundError, DatasetFormatError
 if TYPE_CHECKING:  # pandas is imported where a table is read
     import pandas as pd
 
-__all__ = ["git_blob_sha1", "check_git_blobs", "read_csv_numeric", "read_hdf5_arrays", "read_mat", "as_matrix", "header_key", "CsvColumns",
+__all__ = ["git_blob_sha1", "check_git_blobs", "read_csv_numeric", "read_hdf5_arrays", "read_mat", "as_matrix",
+           "header_key", "CsvColumns",
            "require_file", "sha256_file"]
 
 

@@ -149,7 +149,8 @@ class RepoIMUDataset(CatalogAdapter):
             if qb is None:
                 rv = np.radians(TSTICK_RIG_ROTVEC_DEG)
                 qb = Q.exp_rotvec(rv)
-                rec.update(source="rig constant (per-trial estimate undetermined)", rotvec_deg=list(TSTICK_RIG_ROTVEC_DEG),
+                rec.update(source="rig constant (per-trial estimate undetermined)",
+                           rotvec_deg=list(TSTICK_RIG_ROTVEC_DEG),
                            angle_deg=float(np.degrees(np.linalg.norm(rv))))
             else:
                 rec["source"] = "this trial's angular rates"
@@ -168,7 +169,8 @@ class RepoIMUDataset(CatalogAdapter):
             meta["note"] = ("duplicated IMU samples (IMU ~50 Hz gyro / ~26 Hz acc in ~163 Hz rows); "
                             "the paper advises against using it for training or evaluation")
         return Trial(dataset=self.name, name=name, t=t, fs=fs, gyr=gyr, acc=acc, mag=cols["mag"] * MAG_UT_PER_AU,
-                     quat_ref=q, ref_frame="z-up, arbitrary heading", heading_valid=False, eval_mask=np.all(np.isfinite(q), axis=1), tags=tuple(tags),
+                     quat_ref=q, ref_frame="z-up, arbitrary heading", heading_valid=False,
+                     eval_mask=np.all(np.isfinite(q), axis=1), tags=tuple(tags),
                      source=str(path), meta=meta)
 
 

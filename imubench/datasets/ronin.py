@@ -103,10 +103,10 @@ class RoNINDataset(CatalogAdapter):
         if "synced/magnet" in raw:
             mag = as_matrix(path, "synced/magnet", raw["synced/magnet"], 3, n)
             check_finite(path, "synced/magnet", mag)
-        q_src, qrec = reference_quaternions(path, SOURCES[source], as_matrix(path, SOURCES[source], raw[SOURCES[source]], 4, n),
-                                            zero_is_missing=True)
-        tango0, _ = reference_quaternions(path, "pose/tango_ori", as_matrix(path, "pose/tango_ori", raw["pose/tango_ori"], 4),
-                                          zero_is_missing=True)
+        key = SOURCES[source]
+        q_src, qrec = reference_quaternions(path, key, as_matrix(path, key, raw[key], 4, n), zero_is_missing=True)
+        tango = as_matrix(path, "pose/tango_ori", raw["pose/tango_ori"], 4)
+        tango0, _ = reference_quaternions(path, "pose/tango_ori", tango, zero_is_missing=True)
         first = np.flatnonzero(np.isfinite(q_src[:, 0]))
         if not len(first) or not np.isfinite(tango0[0, 0]):
             raise DatasetFormatError(path, SOURCES[source], "no first orientation to rotate into the Tango frame")
@@ -120,7 +120,8 @@ class RoNINDataset(CatalogAdapter):
         mask = np.all(np.isfinite(q), axis=1)
         mask[:start] = False
         up = Q.rotate(rotor, np.array([0.0, 0.0, 1.0]))
-        ref = {"source": (f"{SOURCES[source]} ({'Android game rotation vector' if source == 'game_rv' else 'EKF'}: this "
+        kind = "Android game rotation vector" if source == "game_rv" else "EKF"
+        ref = {"source": (f"{SOURCES[source]} ({kind}: this "
                           "phone's own gyroscope + accelerometer fusion), rotated into the Tango frame with "
                           "tango_ori[0] and info.json start_calibration, as the authors' loader"),
                "independent": False,
@@ -154,7 +155,8 @@ def _read_info(path: Path) -> dict:
 
 def _vector(path: Path, info: dict, key: str, width: int) -> np.ndarray:
     if key not in info:
-        raise DatasetFormatError(path, key, f"missing (the authors' loader calibrates with it; found: {', '.join(sorted(info))})")
+        raise DatasetFormatError(path, key, "missing (the authors' loader calibrates with it; "
+                                 f"found: {', '.join(sorted(info))})")
     try:
         v = np.asarray(info[key], dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):

@@ -66,7 +66,7 @@ class TrialReport:
 def nan_spans(missing: np.ndarray) -> list[tuple[int, int]]:
     """``[(start, stop), ...]`` index ranges of consecutive True values."""
     edges = np.flatnonzero(np.diff(np.r_[0, missing.astype(np.int8), 0]))
-    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=False))
 
 
 def gyro_clipping(gyr: np.ndarray, *, min_level: float = 1.0, tol: float = 0.005, min_run: int = 5,
@@ -177,11 +177,12 @@ def verify_trial(trial: Trial) -> list[Problem]:
                              f"| |q| − 1 | = {dev:.2e} (normalised on load)"))
     norms = np.linalg.norm(q[~missing], axis=1)
     if len(norms) and np.max(np.abs(norms - 1)) > 1e-6:
-        probs.append(Problem("quat_norm", "error", f"loaded reference not unit (max dev {np.max(np.abs(norms - 1)):.2e})"))
+        dev = np.max(np.abs(norms - 1))
+        probs.append(Problem("quat_norm", "error", f"loaded reference not unit (max dev {dev:.2e})"))
     cons = meta_ref.get("consistency") or {}
     rr, gr, gd = cons.get("rate_rms_rad_s"), cons.get("gyro_rms_rad_s"), cons.get("gravity_deg_median")
     if rr is not None and gr and np.isfinite(rr) and rr > 0.5 * gr:
-        probs.append(Problem("reference_consistency", "warning", f"reference angular rate differs from the gyroscope by "
+        probs.append(Problem("reference_consistency", "warning", "reference angular rate differs from the gyroscope by "
                              f"{rr:.3f} rad/s RMS (gyro RMS {gr:.3f} rad/s)"))
     if gd is not None and np.isfinite(gd) and gd > 5.0:
         probs.append(Problem("reference_consistency", "warning", f"reference 'up' differs from measured gravity by "

@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import inspect
 import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, Callable, ClassVar, Mapping, Sequence
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -233,13 +234,13 @@ class Estimator:
         """Current parameters (the ``__init__`` arguments), JSON-friendly."""
         return {k: getattr(self, k) for k in self.param_defaults()}
 
-    def set_params(self, **params: Any) -> "Estimator":
+    def set_params(self, **params: Any) -> Estimator:
         self.check_param_names(params, self.name)
         for k, v in params.items():
             setattr(self, k, v)
         return self
 
-    def clone(self, **params: Any) -> "Estimator":
+    def clone(self, **params: Any) -> Estimator:
         """A fresh estimator with the same parameters, some changed."""
         p = self.get_params()
         p.update(params)
@@ -254,7 +255,8 @@ class Estimator:
             raise EstimatorInputError(f"estimator '{self.name}' needs a magnetometer, trial {trial.key} has none")
         q = np.asarray(self._estimate(sensors), dtype=np.float64)
         if q.shape != (trial.n, 4):
-            raise RuntimeError(f"estimator '{self.name}' returned shape {q.shape} for {trial.key}, expected ({trial.n}, 4)")
+            raise RuntimeError(f"estimator '{self.name}' returned shape {q.shape} for {trial.key}, "
+                               f"expected ({trial.n}, 4)")
         return q
 
     def _estimate(self, sensors: Sensors) -> np.ndarray:
@@ -279,7 +281,7 @@ class Estimator:
                 raise EstimatorInputError(f"estimator '{self.name}' needs a magnetometer, trial {trial.key} has none")
             sensors.append(trial.sensors())
         out = [np.asarray(q, dtype=np.float64) for q in self._estimate_grid(sensors, params)]
-        for trial, q in zip(trials, out):
+        for trial, q in zip(trials, out, strict=True):
             if q.shape != (len(params), trial.n, 4):
                 raise RuntimeError(f"estimator '{self.name}' returned shape {q.shape} for {trial.key}, "
                                    f"expected ({len(params)}, {trial.n}, 4)")

@@ -23,9 +23,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from functools import lru_cache
-from typing import Callable, Iterable
+from functools import cache
 
 import numpy as np
 
@@ -71,13 +71,14 @@ def _trial(name: str, t: np.ndarray, fs: float, omega: np.ndarray, lin_acc: np.n
     rng = np.random.default_rng(seed)
     n = len(t)
     gyr = omega + (rng.normal(scale=0.002, size=(n, 3)) if noise else 0.0)
-    acc = Q.rotate(conj, lin_acc + np.array([0.0, 0.0, GRAVITY])) + (rng.normal(scale=0.02, size=(n, 3)) if noise else 0.0)
+    acc_noise = rng.normal(scale=0.02, size=(n, 3)) if noise else 0.0
+    acc = Q.rotate(conj, lin_acc + np.array([0.0, 0.0, GRAVITY])) + acc_noise
     m = Q.rotate(conj, np.broadcast_to(FIELD_ENU, (n, 3))) + (rng.normal(scale=0.2, size=(n, 3)) if noise else 0.0)
     return Trial(dataset="checks", name=name, t=t, fs=fs, gyr=gyr, acc=acc, mag=m if mag else None, quat_ref=q,
                  eval_mask=eval_mask)
 
 
-@lru_cache(maxsize=None)
+@cache
 def static_tilt_trial(fs: float = 100.0, zero_gyro: bool = False) -> Trial:
     """A sensor set down at 35° inclination: 0.5 s of horizontal linear acceleration (up to
     4 m/s², so the first samples' tilt is ~20° off and every estimator starts wrong), then
@@ -94,7 +95,7 @@ def static_tilt_trial(fs: float = 100.0, zero_gyro: bool = False) -> Trial:
     return tr
 
 
-@lru_cache(maxsize=None)
+@cache
 def rotation_trial(fs: float = 100.0) -> Trial:
     """2 s rest, 6 s at 60°/s about the tilted axis (1, 0.5, 0.8) (360°), 2 s rest; no linear
     acceleration, noise-free: the sensors agree exactly with the reference."""
@@ -106,7 +107,7 @@ def rotation_trial(fs: float = 100.0) -> Trial:
     return _trial("rotation_about_axis", t, fs, omega, np.zeros((n, 3)), q0, seed=13, noise=False)
 
 
-@lru_cache(maxsize=None)
+@cache
 def heading_trial(fs: float = 100.0) -> Trial:
     """Static at heading 60° and 20° tilt for 5 s, a 120° turn about the vertical in 3 s, then
     static at heading 180°; magnetic north along +y. Evaluated over the last 5 s."""
@@ -121,7 +122,7 @@ def heading_trial(fs: float = 100.0) -> Trial:
     return _trial("heading", t, fs, omega, np.zeros((n, 3)), q0, seed=14, eval_mask=t >= 25.0)
 
 
-@lru_cache(maxsize=None)
+@cache
 def motion_trial(fs: float = 100.0, mag: bool = True) -> Trial:
     """20 s of mixed rotation and translation with rest phases; the general-purpose trial."""
     n = int(round(20.0 * fs))
@@ -135,7 +136,7 @@ def motion_trial(fs: float = 100.0, mag: bool = True) -> Trial:
     return _trial(f"motion_{'9d' if mag else '6d'}", t, fs, omega, lin, q0, seed=16, mag=mag)
 
 
-@lru_cache(maxsize=None)
+@cache
 def degenerate_trial() -> Trial:
     """The motion trial with exact-zero accelerometer, magnetometer and gyroscope samples."""
     tr = motion_trial()
@@ -274,7 +275,7 @@ def check_params(est: Estimator) -> None:
     assert isinstance(type(est).tuning, str) and type(est).tuning, "tuning (how the defaults were chosen) is empty"
 
 
-def _grid_settings(est: Estimator, trial: Trial) -> list[dict[str, Any]]:
+def _grid_settings(est: Estimator, trial: Trial) -> list[dict[str, object]]:
     """Two settings for ``check_estimate_grid``: the first float parameter whose value × 0.8
     changes ``estimate()`` on ``trial``, and the estimator as is; ``[{}, {}]`` when no float
     parameter changes it (or there is none)."""
@@ -294,14 +295,14 @@ def check_estimate_grid(est: Estimator) -> None:
     trials = [motion_trial(mag=True), rotation_trial()]
     settings = _grid_settings(est, trials[0])
     out = est.estimate_grid(trials, settings)
-    for tr, q in zip(trials, out):
+    for tr, q in zip(trials, out, strict=True):
         assert q.shape == (len(settings), tr.n, 4), f"estimate_grid shape {q.shape}"
         as_is = est.estimate(tr)
         singles = [est.clone(**s).estimate(tr) if s else as_is for s in settings]
         if not np.array_equal(singles[0], singles[1]):
             assert not np.array_equal(q[0], q[1]), \
                 f"estimate_grid gives one row for the settings {settings} on {tr.name}: per-setting parameters ignored"
-        for p, (setting, single) in enumerate(zip(settings, singles)):
+        for p, (setting, single) in enumerate(zip(settings, singles, strict=True)):
             d = np.max(np.abs(q[p] - single))
             assert d <= 1e-12, \
                 f"estimate_grid row {p} ({setting or 'as is'}) differs from estimate by {d:.2e} on {tr.name}"

@@ -272,7 +272,8 @@ def _fingerprint_notes(baseline: dict, df: pd.DataFrame) -> list[str]:
     if scheme != FINGERPRINT_SCHEME and baseline.get("datasets"):
         return [f"the baseline's trial fingerprints are of scheme {scheme} (this imubench writes "
                 f"{FINGERPRINT_SCHEME}: data only): not compared; `--update` records new ones"]
-    now = {(r.dataset, r.trial): r.trial_fingerprint for r in df[["dataset", "trial", "trial_fingerprint"]].itertuples()}
+    now = {(r.dataset, r.trial): r.trial_fingerprint
+           for r in df[["dataset", "trial", "trial_fingerprint"]].itertuples()}
     for ds, info in baseline.get("datasets", {}).items():
         changed = [t for t, fp in info.get("trials", {}).items()
                    if fp and (ds, t) in now and now[(ds, t)] and now[(ds, t)] != fp]

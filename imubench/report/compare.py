@@ -82,7 +82,7 @@ def _frame_tables(df: pd.DataFrame, metric: str):
 def _by_name(df: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, str]]:
     if "estimator_name" not in df or df.groupby("estimator_name")["estimator"].nunique().max() > 1:
         raise UsageError("match='name' needs one setting per estimator name in each run")
-    labels = dict(zip(df["estimator_name"], df["estimator"]))
+    labels = dict(zip(df["estimator_name"], df["estimator"], strict=True))
     return df.assign(estimator=df["estimator_name"]), labels
 
 
@@ -171,7 +171,8 @@ def render_comparison(comps: list[Comparison], fmt: str = "terminal") -> str:
         parts.append(emit_table(title, ["Trial"] + c.columns, rows, fmt, c.notes))
         srows = [[r.estimator, str(r.n), f"{r.mean_delta:+.3f}" if r.n else "–",
                   f"{r.median_delta:+.3f}" if r.n else "–", f"{r.worse}/{r.n}", f"{r.better}/{r.n}", _p(r.p),
-                  _p(r.p_holm), "–" if not np.isfinite(r.effect) else f"{-r.effect + 0.0:+.2f}"] for r in s.itertuples()]
+                  _p(r.p_holm), "–" if not np.isfinite(r.effect) else f"{-r.effect + 0.0:+.2f}"]
+                 for r in s.itertuples()]
         parts.append(emit_table(f"{c.dataset}: change per estimator", [
             "Estimator", "n", "mean Δ", "median Δ", "worse", "better", "p (Wilcoxon)", "p (Holm)", "effect r"],
             srows, fmt, ["effect r: rank-biserial correlation of the paired changes (−1: B lower on every trial, "

@@ -14,7 +14,6 @@ import json
 import tempfile
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from .. import __version__
@@ -23,8 +22,8 @@ from ..core.metrics import METRICS
 from ..runner.rundir import SWEEP_JSON, read_bool, read_run
 from ..runner.store import atomic_write_text
 from .plots import boxplot, colour_map
-from .stats import STATS_NOTE, SEED, paired_rows, paired_tests, summary, summary_rows
 from .render import marked_rows
+from .stats import SEED, STATS_NOTE, paired_rows, paired_tests, summary, summary_rows
 from .tables import ErrorTable, build_tables, format_mean_ci
 
 __all__ = ["build_html", "write_html"]
@@ -68,7 +67,7 @@ def _table_html(t: ErrorTable) -> str:
            + "</tr>",
            '<tr class="sub"><td>gains</td>' + "".join(f"<td>({keys[t.tuning_text(c)]})</td>" for c in t.columns)
            + "</tr></thead><tbody>"]
-    for i, (name, row) in enumerate(zip(t.rows, body)):
+    for i, (name, row) in enumerate(zip(t.rows, body, strict=True)):
         cells = "".join(f'<td class="{_e(t.status[i, j])}">{c}</td>' for j, c in enumerate(row))
         out.append(f"<tr><td>{_e(name)}</td>{cells}</tr>")
     for label, cells in foot:

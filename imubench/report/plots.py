@@ -95,7 +95,7 @@ def boxplot_figure(table: ErrorTable, by_group: bool = False, colours: dict[str,
     keep = [j for j, d in enumerate(data_all) if d.size]
     cols = [cols_all[j] for j in keep]
     colours = colours or colour_map(table.columns)
-    na = [c for c, d in zip(cols_all, data_all) if not d.size]
+    na = [c for c, d in zip(cols_all, data_all, strict=True) if not d.size]
     metric = METRICS[table.metric]
     if by_group:
         from .tables import trial_groups
@@ -117,7 +117,7 @@ def boxplot_figure(table: ErrorTable, by_group: bool = False, colours: dict[str,
             parts = ax.boxplot(vals, positions=pos, widths=0.7, whis=1.5, patch_artist=True, showfliers=True,
                                manage_ticks=False, flierprops={"marker": "o", "markersize": 3.5, "alpha": 0.7},
                                medianprops={"color": "black", "linewidth": 1.4})
-            for k, (patch, c) in enumerate(zip(parts["boxes"], cols)):
+            for k, (patch, c) in enumerate(zip(parts["boxes"], cols, strict=True)):
                 patch.set_facecolor(colours[c])
                 patch.set_alpha(0.85)
                 boxes.append({"estimator": c, "group": g, "values": data[keep[k]],
@@ -189,7 +189,7 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """Start and end (exclusive) indices of the True runs of a bool array."""
     m = np.concatenate([[False], np.asarray(mask, bool), [False]])
     d = np.diff(m.astype(int))
-    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=False))
 
 
 def timeseries_plot(trial, estimates: dict[str, np.ndarray], metric: str, path: str | Path,

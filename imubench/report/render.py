@@ -77,13 +77,14 @@ def _latex(t: ErrorTable) -> str:
              r"\centering",
              f"\\begin{{tabular}}{{l{'c' * ncol}}}",
              r"\toprule",
-             f"\\textbf{{{t.row_header}}} & " + " & ".join(f"\\textbf{{{latex_escape(c)}}}" for c in t.columns) + r" \\",
+             f"\\textbf{{{t.row_header}}} & "
+             + " & ".join(f"\\textbf{{{latex_escape(c)}}}" for c in t.columns) + r" \\",
              r"{\footnotesize look-ahead} & " + " & ".join(
                  f"{{\\footnotesize {latex_escape(t.lookahead_text(c))}}}" for c in t.columns) + r" \\",
              r"{\footnotesize gains} & " + " & ".join(
                  f"{{\\footnotesize ({keys[t.tuning_text(c)]})}}" for c in t.columns) + r" \\",
              r"\midrule"]
-    for name, row in zip(t.rows, body):
+    for name, row in zip(t.rows, body, strict=True):
         lines.append(f"\\textbf{{{latex_escape(name)}}} & " + " & ".join(fix(c) for c in row) + r" \\")
     lines.append(r"\midrule")
     for label, cells in foot:
@@ -120,7 +121,7 @@ def render(tables: list[ErrorTable], fmt: str = "markdown", summaries: dict | No
     for t in tables:
         if fmt in ("markdown", "github"):
             body, foot = marked_rows(t, fmt)
-            rows = [[r] + c for r, c in zip(t.rows, body)] + [[f"**{label}**"] + c for label, c in foot]
+            rows = [[r] + c for r, c in zip(t.rows, body, strict=True)] + [[f"**{label}**"] + c for label, c in foot]
             text = tabulate(rows, headers=[t.row_header] + t.columns, disable_numparse=True,
                             tablefmt="pipe" if fmt == "markdown" else "github",
                             colalign=("left",) + ("right",) * len(t.columns))
@@ -147,11 +148,11 @@ def to_json(t: ErrorTable, summary: pd.DataFrame | None = None) -> dict:
                                 "status": str(t.status[i, j]), "seen_in_training": bool(t.seen[i, j])}
                             for j, c in enumerate(t.columns)}}
                  for i, r in enumerate(t.rows)],
-        "average": {c: (None if math.isnan(a) else float(a)) for c, a in zip(t.columns, t.averages())},
+        "average": {c: (None if math.isnan(a) else float(a)) for c, a in zip(t.columns, t.averages(), strict=True)},
     }
     if t.trial_seen.any():
         out["average_unseen"] = {c: (None if math.isnan(a) else float(a))
-                                 for c, a in zip(t.columns, t.averages(exclude_seen=True))}
+                                 for c, a in zip(t.columns, t.averages(exclude_seen=True), strict=True)}
     if summary is not None:
         out["summary"] = json.loads(summary.to_json(orient="index"))
     return out
@@ -183,7 +184,7 @@ def rich_tables(tables: list[ErrorTable]):
         rt.add_row("[dim]look-ahead[/]", *(f"[dim]{t.lookahead_text(c)}[/]" for c in t.columns))
         rt.add_row("[dim]gains[/]", *(f"[dim]({keys[t.tuning_text(c)]})[/]" for c in t.columns), end_section=True)
         body, foot = marked_rows(t, "terminal")
-        for name, row in zip(t.rows, body):
+        for name, row in zip(t.rows, body, strict=True):
             rt.add_row(escape(name), *row)
         rt.add_section()
         for label, cells in foot:

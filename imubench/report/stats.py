@@ -124,7 +124,7 @@ def paired_tests(table: ErrorTable, exclude_seen: bool = False) -> pd.DataFrame:
     out = pd.DataFrame(recs, columns=["a", "b", "n", "seen", "median_diff", "wins_a", "statistic", "p", "effect"])
     out["p_holm"] = holm(out["p"].to_numpy()) if len(out) else []
     out["better"] = [("" if not (np.isfinite(p) and p < 0.05) else (r.a if r.effect > 0 else r.b))
-                     for r, p in zip(out.itertuples(), out["p_holm"])]
+                     for r, p in zip(out.itertuples(), out["p_holm"], strict=True)]
     return out[["a", "b", "n", "seen", "median_diff", "wins_a", "statistic", "p", "p_holm", "effect", "better"]]
 
 
@@ -154,7 +154,8 @@ def summary_rows(s: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
 def paired_rows(p: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
     """Header and text rows of a :func:`paired_tests` frame."""
     head = ["A", "B", "n", "median A−B (deg)", "A lower", "W", "p", "p (Holm)", "effect r", "better"]
-    rows = [[r.a, r.b, str(r.n) + (f" ({r.seen}†)" if r.seen else ""), _fmt(r.median_diff), f"{r.wins_a}/{r.n}", _fmt(r.statistic, 1), _p(r.p),
+    rows = [[r.a, r.b, str(r.n) + (f" ({r.seen}†)" if r.seen else ""), _fmt(r.median_diff), f"{r.wins_a}/{r.n}",
+             _fmt(r.statistic, 1), _p(r.p),
              _p(r.p_holm), _fmt(r.effect), r.better or "–"] for r in p.itertuples()]
     return head, rows
 

@@ -139,7 +139,8 @@ class ErrorTable:
     @property
     def caption(self) -> str:
         m = METRICS[self.metric]
-        what = {"trial": "per-trial", "group": "per-group mean of per-trial", "tag": "per-tag mean of per-trial"}[self.by]
+        what = {"trial": "per-trial", "group": "per-group mean of per-trial",
+                "tag": "per-tag mean of per-trial"}[self.by]
         return (f"{self.dataset}: {what} {m.description} (RMSE, {m.unit}); best per row in bold; "
                 f"Average = mean over the {_count(len(self.trials), 'trial')}")
 
@@ -211,7 +212,7 @@ class ErrorTable:
     def average_text(self, label: str, avg: np.ndarray) -> list[str]:
         """Footer cells as text; an average over trials seen in training carries the dagger."""
         seen = self.trial_seen.any(axis=0) if label == "Average" else np.zeros(len(avg), bool)
-        return [format_number(a) + (DAGGER if s and not math.isnan(a) else "") for a, s in zip(avg, seen)]
+        return [format_number(a) + (DAGGER if s and not math.isnan(a) else "") for a, s in zip(avg, seen, strict=True)]
 
     def to_frame(self) -> pd.DataFrame:
         """Rows × estimators with text cells (including the average rows)."""
@@ -319,7 +320,7 @@ def _rows(trials, trial_tags, by, tags, group_depth):
         group_of, _ = trial_groups({t: trial_tags.get(t, []) for t in trials}, group_depth)
         names = list(dict.fromkeys(group_of[t] for t in trials))
         members = [[i for i, t in enumerate(trials) if group_of[t] == g] for g in names]
-        return [f"{g} ({len(mm)})" for g, mm in zip(names, members)], members, group_of
+        return [f"{g} ({len(mm)})" for g, mm in zip(names, members, strict=True)], members, group_of
     common = set.intersection(*(set(trial_tags.get(t, [])) for t in trials)) if trials else set()
     present = list(dict.fromkeys(tag for t in trials for tag in trial_tags.get(t, [])))
     wanted = [t for t in (tags or [x for x in present if x not in common])]
@@ -327,7 +328,7 @@ def _rows(trials, trial_tags, by, tags, group_depth):
     if unknown:
         raise UsageError(f"unknown tag(s) {', '.join(unknown)}; tags of these trials: {', '.join(present) or 'none'}")
     members = [[i for i, t in enumerate(trials) if tag in trial_tags.get(t, [])] for tag in wanted]
-    return [f"{g} ({len(mm)})" for g, mm in zip(wanted, members)], members, {}
+    return [f"{g} ({len(mm)})" for g, mm in zip(wanted, members, strict=True)], members, {}
 
 
 def _aggregate(values, status, seen, members):

@@ -69,7 +69,8 @@ def plot_trial(run_dir: str | Path, trial: str, dataset: str | None = None, metr
                                 f"`imubench run ... --save-estimates`")
     if METRICS[metric].needs_heading:
         for _, r in rows.iterrows():
-            if r["estimator"] in estimates and not (read_bool(r.get("estimates_heading")) and read_bool(r.get("heading_valid", True))):
+            observable = read_bool(r.get("estimates_heading")) and read_bool(r.get("heading_valid", True))
+            if r["estimator"] in estimates and not observable:
                 estimates.pop(r["estimator"])
                 skipped[r["estimator"]] = "cannot observe heading"
         if not estimates:

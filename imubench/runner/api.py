@@ -13,10 +13,11 @@ import sys
 import threading
 import time
 import warnings
+from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import pandas as pd
 
@@ -31,8 +32,19 @@ from .execute import CACHE_WRITE_ERROR, cached_row, failed_row, prepare_worker
 from .executors import EXECUTORS, ExecutorLost, default_jobs, execute
 from .plan import EstimatorSpec, Job, canonical_label, parse_estimator_list, plan_jobs
 from .provenance import environment
-from .rundir import (ESTIMATES, MANIFEST, Manifest, ManifestError, estimate_path, lock_run_dir, order_columns,
-                     read_manifest, write_jobs, write_manifest, write_metrics)
+from .rundir import (
+    ESTIMATES,
+    MANIFEST,
+    Manifest,
+    ManifestError,
+    estimate_path,
+    lock_run_dir,
+    order_columns,
+    read_manifest,
+    write_jobs,
+    write_manifest,
+    write_metrics,
+)
 from .store import ResultCache, default_cache_dir
 
 __all__ = ["RunConfig", "RunInterrupted", "run", "run_config", "load_params_file", "estimator_items",

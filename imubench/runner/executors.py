@@ -13,10 +13,11 @@ import multiprocessing as mp
 import os
 import sys
 import time
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
 
 from ..core.errors import UsageError
 from .execute import failed_row, run_jobs
@@ -161,7 +162,7 @@ def _dask(groups: list[list[Job]], context: dict, jobs: int | None = None, sched
     try:
         _check_worker_paths(client, groups, context)
         futures = client.map(run_jobs, groups, context=context, pure=False)
-        owner = {f.key: g for f, g in zip(futures, groups)}
+        owner = {f.key: g for f, g in zip(futures, groups, strict=True)}
         pending, idle_since = set(futures), None
         suspects: list[list[Job]] = []
         alone: set[str] = set()

@@ -64,7 +64,7 @@ class EstimatorSpec:
         return dict(self.params)
 
     @staticmethod
-    def make(name: str, params: dict[str, Any] | None = None, label: str | None = None) -> "EstimatorSpec":
+    def make(name: str, params: dict[str, Any] | None = None, label: str | None = None) -> EstimatorSpec:
         """``name``: a registered name, or ``NAME@TAG`` (a labelled variant: the label is kept as
         given); otherwise the label is :func:`params_label`."""
         key, tag = split_label(name)

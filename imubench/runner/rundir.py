@@ -22,9 +22,10 @@ import json
 import math
 import os
 import platform
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Literal, Mapping, TypedDict
+from typing import Any, Literal, TypedDict
 
 import numpy as np
 import pandas as pd

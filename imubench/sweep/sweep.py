@@ -58,7 +58,8 @@ def summarise(df: pd.DataFrame, metric: str, specs: list[str]) -> pd.DataFrame:
             ok = g[g["status"] == "ok"][metric].to_numpy(dtype=float)
             lo, hi = bootstrap_ci(ok)
             seen = int(g["seen_in_training"].astype(bool).sum()) if "seen_in_training" in g else 0
-            rows.append({"vary": spec, "value": value, "estimator": est, "mean": float(np.mean(ok)) if len(ok) else np.nan,
+            rows.append({"vary": spec, "value": value, "estimator": est,
+                         "mean": float(np.mean(ok)) if len(ok) else np.nan,
                          "ci_low": lo, "ci_high": hi, "n": int(len(ok)), "failed": int((g["status"] != "ok").sum()),
                          "seen_in_training": seen})
     return pd.DataFrame(rows)
@@ -80,7 +81,7 @@ class SweepResult:
         the CI is undefined); † when the mean includes trials the estimator saw in training."""
         s = self.summary.copy()
         s["cell"] = [format_mean_ci(m, lo, hi, seen)
-                     for m, lo, hi, seen in zip(s["mean"], s["ci_low"], s["ci_high"], s["seen_in_training"])]
+                     for m, lo, hi, seen in zip(s["mean"], s["ci_low"], s["ci_high"], s["seen_in_training"], strict=True)]
         t = s.pivot(index="vary", columns="estimator", values="cell")
         return t.loc[self.specs, list(dict.fromkeys(s["estimator"]))]
 

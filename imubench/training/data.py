@@ -33,7 +33,8 @@ def split_by_trial(trials: list[Trial], val_fraction: float, seed: int) -> tuple
         n_val = int(round(val_fraction * len(group)))
         if val_fraction > 0 and len(group) >= 2:
             n_val = max(1, n_val)
-        pick = set(rng.choice(len(group), size=min(n_val, len(group) - 1 if len(group) > 1 else 0), replace=False).tolist())
+        size = min(n_val, len(group) - 1 if len(group) > 1 else 0)
+        pick = set(rng.choice(len(group), size=size, replace=False).tolist())
         for i, t in enumerate(group):
             (val if i in pick else train).append(t)
     return train, val
@@ -107,7 +108,7 @@ class TrainingSet:
     # -- window networks ---------------------------------------------------------------
     def window_targets(self, stride: int) -> np.ndarray:
         """Global indices of the window targets: every ``stride``-th sample of each trial with a valid reference."""
-        idx = np.concatenate([np.arange(a, b, stride) for a, b in zip(self.p.offsets[:-1], self.p.offsets[1:])])
+        idx = np.concatenate([np.arange(a, b, stride) for a, b in zip(self.p.offsets[:-1], self.p.offsets[1:], strict=True)])
         return idx[self.p.valid[idx]]
 
     def window_batch(self, targets: np.ndarray, window: int) -> tuple[torch.Tensor, ...]:

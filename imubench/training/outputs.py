@@ -11,8 +11,9 @@ from __future__ import annotations
 import csv
 import json
 import shutil
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import torch
 
@@ -62,7 +63,7 @@ class RunFolder:
         with open(self.out / "lr_find.csv", "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(["lr", "smoothed_loss"])
-            w.writerows(zip(res["lr"], res["loss"]))
+            w.writerows(zip(res["lr"], res["loss"], strict=True))
         plot_lr_find(res, self.out / "lr_find.png", title)
 
 
@@ -107,7 +108,14 @@ class Progress:
         if not enabled:
             return
         from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
         self.bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                             TextColumn("loss {task.fields[loss]}"), TextColumn("val {task.fields[val]}"),
                             TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=Console(stderr=True))

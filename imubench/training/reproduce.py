@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from ..estimators.learned.checkpoint import CheckpointError, read_checkpoint
 from .trainer import TrainConfig, train

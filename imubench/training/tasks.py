@@ -12,11 +12,12 @@ fixes the batch order.
 from __future__ import annotations
 
 import math
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 import torch
 
+from ..core.errors import UsageError
 from ..estimators.learned import models
 from ..estimators.learned.losses import get_loss
 from .config import TrainConfig
@@ -122,11 +123,12 @@ class SequenceTask:
         total = torch.zeros((), device=device)
         if self.cfg.init_from_reference:
             if not hasattr(net, "initial_state"):
-                raise ValueError(f"init_from_reference needs a network with a settable initial attitude, not {self.cfg.model}")
+                raise UsageError("init_from_reference needs a network with a settable initial attitude, "
+                                 f"not {self.cfg.model}")
             acc_state = net.initial_state(acc[:, 0])
             have = q[:, 0].norm(dim=-1, keepdim=True) > 0.5          # a missing reference is a zero row
             ref_state = net.initial_state(acc[:, 0], q0=torch.where(have, q[:, 0], acc_state[0]))
-            state = tuple(torch.where(have, r, a) for r, a in zip(ref_state, acc_state))
+            state = tuple(torch.where(have, r, a) for r, a in zip(ref_state, acc_state, strict=True))
         for i in range(0, acc.shape[1], chunk):
             sl = slice(i, i + chunk)
             pred, state = net(acc[:, sl], gyr[:, sl], dt[:, sl], state)

@@ -15,9 +15,10 @@ import math
 import platform
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict
-from datetime import datetime, timezone
-from typing import Any, Callable
+from datetime import UTC, datetime
+from typing import Any
 
 import numpy as np
 import torch
@@ -185,9 +186,10 @@ def train(cfg: TrainConfig, log: Callable[[str], None] | None = None) -> dict[st
             score = val if scores else total / max(count, 1)
             improved = score < best_val
             history.append({"epoch": epoch + 1, "train_loss": total / max(count, 1), "val_incl_deg": val, "lr": lr,
-                            "seconds": round(time.perf_counter() - t0, 2), "best": improved, "val_per_trial": per_trial})
+                            "seconds": round(time.perf_counter() - t0, 2), "best": improved,
+                            "val_per_trial": per_trial})
             meta.update({"epochs_trained": epoch + 1, "training_seconds": round(train_seconds, 1),
-                         "created": datetime.now(timezone.utc).isoformat(timespec="seconds")})
+                         "created": datetime.now(UTC).isoformat(timespec="seconds")})
             best_meta = None
             if improved:
                 best_val = score

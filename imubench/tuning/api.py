@@ -2,10 +2,11 @@
 from __future__ import annotations
 
 import datetime as _dt
-from typing import Any, Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
-from ..core.errors import UsageError
 from .. import __version__
+from ..core.errors import UsageError
 from ..datasets import load_dataset
 from ..estimators.base import estimator_class
 from .grid import parse_grid

@@ -11,7 +11,8 @@ significant digits so that ``0.12`` is ``0.12``, not ``0.12000000000000001``.
 from __future__ import annotations
 
 import itertools
-from typing import Any, Iterable
+from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 
@@ -91,4 +92,4 @@ def parse_grid(specs: Iterable[str]) -> dict[str, list[Any]]:
 def expand(axes: dict[str, list[Any]]) -> list[dict[str, Any]]:
     """The settings of a grid: Cartesian product of the axes, first axis slowest."""
     names = list(axes)
-    return [dict(zip(names, combo)) for combo in itertools.product(*(axes[n] for n in names))]
+    return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*(axes[n] for n in names))]

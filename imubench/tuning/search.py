@@ -15,16 +15,17 @@ Ties go to the first setting in grid order (as ``numpy.argmin`` and BROAD's code
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from ..core.errors import UsageError
+from ..core.fastmetrics import FAST_METRICS, grid_metrics
 from ..core.metrics import METRICS, evaluate
 from ..core.trial import Trial
 from ..estimators.base import get_estimator
-from ..core.fastmetrics import FAST_METRICS, grid_metrics
 from .grid import expand
 
 __all__ = ["STRATEGIES", "STRATEGY_TITLES", "TuneResult", "grid_search", "default_metric", "reported_metrics"]
@@ -113,7 +114,7 @@ class TuneResult:
         """Per-trial rows: trial, the chosen grid values, each reported metric; then a mean row."""
         rows = []
         picks = self.choice(strategy)
-        for j, (trial, idx) in enumerate(zip(self.trials, picks)):
+        for j, (trial, idx) in enumerate(zip(self.trials, picks, strict=True)):
             row: dict[str, Any] = {"trial": trial}
             if strategy == "default":
                 vals = self.default_errors[j]
@@ -124,7 +125,7 @@ class TuneResult:
             else:
                 vals = self.errors[idx, j]
                 row.update(self.settings[idx])
-            row.update({m: float(v) for m, v in zip(self.metrics, vals)})
+            row.update({m: float(v) for m, v in zip(self.metrics, vals, strict=True)})
             rows.append(row)
         mean = {"trial": "mean"}
         mean.update({a: "" for a in self.axes})

@@ -18,8 +18,7 @@ from click.testing import CliRunner
 
 from imubench.cli import main
 from imubench.core.errors import UsageError
-from imubench.datasets import config as C
-from imubench.datasets import get_dataset, list_datasets
+from imubench.datasets import config, get_dataset, list_datasets
 
 REPO = Path(__file__).resolve().parents[2]
 WIDE = {"COLUMNS": "250"}
@@ -34,7 +33,7 @@ def isolated(tmp_path, monkeypatch):
     work.mkdir()
     monkeypatch.chdir(work)
     yield work
-    C.use_catalogs(())
+    config.use_catalogs(())
 
 
 @pytest.fixture(scope="module")
@@ -73,10 +72,10 @@ def squeeze(text: str) -> str:
 # -- the built-in catalogue ------------------------------------------------------------------------------------
 def test_builtin_catalogue_is_package_data_and_one_copy():
     """imubench/datasets.toml is what the package reads; in a checkout it is a symlink to the top-level file."""
-    assert C.BUILTIN == REPO / "imubench" / "datasets.toml" and C.builtin_path() == C.BUILTIN
-    assert C.BUILTIN.is_symlink() and C.BUILTIN.resolve() == (REPO / "datasets.toml").resolve()
-    assert C.catalogs()[0].builtin and C.catalogs()[0].origin == "built-in"
-    assert C.configured_data_root() == (REPO / "data").resolve()   # relative to the top-level file
+    assert config.BUILTIN == REPO / "imubench" / "datasets.toml" and config.builtin_path() == config.BUILTIN
+    assert config.BUILTIN.is_symlink() and config.BUILTIN.resolve() == (REPO / "datasets.toml").resolve()
+    assert config.catalogs()[0].builtin and config.catalogs()[0].origin == "built-in"
+    assert config.configured_data_root() == (REPO / "data").resolve()   # relative to the top-level file
 
 
 @pytest.mark.skipif(shutil.which("git") is None, reason="git not installed")
@@ -125,41 +124,41 @@ def test_order_builtin_env_local_then_option_later_wins(tmp_path, isolated, monk
     monkeypatch.setenv("IMUBENCH_CATALOG", os.pathsep.join([str(a), str(b)]))
     assert get_dataset("mine").trial_names() == ["from_rb", "only_b"]       # b after a
     assert get_dataset("local").path == isolated / "rl"                      # relative to ./imubench.toml
-    assert [c.origin for c in C.catalogs()] == ["built-in", "$IMUBENCH_CATALOG", "$IMUBENCH_CATALOG",
+    assert [c.origin for c in config.catalogs()] == ["built-in", "$IMUBENCH_CATALOG", "$IMUBENCH_CATALOG",
                                                 "./imubench.toml"]
     # a local entry overrides the environment's, --catalog overrides both
     T.write_catalogue(isolated / "imubench.toml", "mine", "../ra", T.CSV_OPTIONS)
     assert get_dataset("mine").trial_names() == ["from_ra"]
-    C.use_catalogs([opt])
+    config.use_catalogs([opt])
     assert get_dataset("mine").trial_names() == ["from_ro"]
-    assert C.entry_catalog("mine").origin == "--catalog"
+    assert config.entry_catalog("mine").origin == "--catalog"
     # and a catalogue may override a built-in entry as a whole
     (tmp_path / "broad.toml").write_text('[datasets.broad]\nadapter = "broad"\npath = "mybroad"\n')
-    C.use_catalogs([opt, tmp_path / "broad.toml"])
+    config.use_catalogs([opt, tmp_path / "broad.toml"])
     assert get_dataset("broad").path == tmp_path / "mybroad" and "splits" not in get_dataset("broad").entry
 
 
 def test_missing_catalogue_files_are_usage_errors(tmp_path, monkeypatch):
     with pytest.raises(UsageError, match="--catalog .*nope.toml: file not found"):
-        C.use_catalogs([tmp_path / "nope.toml"])
+        config.use_catalogs([tmp_path / "nope.toml"])
     monkeypatch.setenv("IMUBENCH_CATALOG", str(tmp_path / "gone.toml"))
     with pytest.raises(UsageError, match=r"\$IMUBENCH_CATALOG: catalogue file not found: .*gone.toml"):
         list_datasets()
     monkeypatch.delenv("IMUBENCH_CATALOG")
     (tmp_path / "bad.toml").write_text("[datasets.x\n")
-    C.use_catalogs([tmp_path / "bad.toml"])
+    config.use_catalogs([tmp_path / "bad.toml"])
     with pytest.raises(UsageError, match="bad.toml: invalid TOML"):
         list_datasets()
 
 
 def test_an_entry_may_use_any_adapter_under_its_own_name(tmp_path):
     """A second copy of BROAD, elsewhere, under another name (options and splits of its own)."""
-    import published_layouts as L
-    L.write_broad(tmp_path / "copy", "02_undisturbed_slow_rotation_B", L.motion(100.0, 3.0, seed=3), 100.0, "mat")
+    import published_layouts
+    published_layouts.write_broad(tmp_path / "copy", "02_undisturbed_slow_rotation_B", published_layouts.motion(100.0, 3.0, seed=3), 100.0, "mat")
     (tmp_path / "c.toml").write_text('[datasets.mybroad]\nadapter = "broad"\npath = "copy"\n'
                                      '[datasets.mybroad.options]\nformat = "mat"\n[datasets.mybroad.splits]\n'
                                      'test = [2]\n[datasets.odd]\nadapter = "nosuch"\n')
-    C.use_catalogs([tmp_path / "c.toml"])
+    config.use_catalogs([tmp_path / "c.toml"])
     ad = get_dataset("mybroad")
     assert ad.name == "mybroad" and ad.trials("test") == ["02_undisturbed_slow_rotation_B"]
     assert ad.load_trial("02_undisturbed_slow_rotation_B").key == "mybroad/02_undisturbed_slow_rotation_B"
@@ -173,10 +172,10 @@ def test_legacy_datasets_toml_variable_still_replaces_the_builtin(tmp_path, monk
     (tmp_path / "datasets.toml").write_text('[settings]\ndata_root = "here"\n[datasets.broad]\nadapter = "broad"\n'
                                             'path = "b"\n')
     monkeypatch.setenv("IMUBENCH_DATASETS_TOML", str(tmp_path / "datasets.toml"))
-    assert C.catalogs()[0].builtin and C.catalogs()[0].origin == "$IMUBENCH_DATASETS_TOML"
-    assert C.configured_data_root() == tmp_path / "here"
+    assert config.catalogs()[0].builtin and config.catalogs()[0].origin == "$IMUBENCH_DATASETS_TOML"
+    assert config.configured_data_root() == tmp_path / "here"
     assert get_dataset("broad").path == tmp_path / "here" / "b"              # under the data root, as before
-    assert "repoimu" not in list_datasets() or C.dataset_entry("repoimu") == {}
+    assert "repoimu" not in list_datasets() or config.dataset_entry("repoimu") == {}
 
 
 # -- the command line ------------------------------------------------------------------------------------------
@@ -278,7 +277,7 @@ def test_plot_reads_the_trial_through_the_runs_catalogue(tmp_path, isolated, tri
 
 def test_a_missing_folder_names_the_catalogue_that_says_where(tmp_path):
     cat = T.write_catalogue(tmp_path / "c.toml", "mine", "gone", T.CSV_OPTIONS)
-    C.use_catalogs([cat])
+    config.use_catalogs([cat])
     from imubench.datasets import DataNotFoundError
     with pytest.raises(DataNotFoundError, match=rf"dataset 'mine': folder not found: {tmp_path}/gone "
                                                 rf"\(path = 'gone' in {cat}\)"):
@@ -293,9 +292,9 @@ def test_fetch_follows_a_user_entry_of_its_own_name_and_folder(tmp_path):
     import threading
     from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 
-    import published_layouts as L
+    import published_layouts
     src = tmp_path / "src"
-    L.write_broad(src, "02_undisturbed_slow_rotation_B", L.motion(100.0, 3.0, seed=3), 100.0, "mat")
+    published_layouts.write_broad(src, "02_undisturbed_slow_rotation_B", published_layouts.motion(100.0, 3.0, seed=3), 100.0, "mat")
     shutil.make_archive(str(tmp_path / "served" / "mirror"), "zip", src)
     handler = functools.partial(SimpleHTTPRequestHandler, directory=str(tmp_path / "served"))
     handler.log_message = lambda *a: None
@@ -313,5 +312,5 @@ def test_fetch_follows_a_user_entry_of_its_own_name_and_folder(tmp_path):
         httpd.server_close()
     assert res.exit_code == 0, res.output
     assert (tmp_path / "mine" / "broad" / "data_mat" / "02_undisturbed_slow_rotation_B.mat").is_file()
-    C.use_catalogs([cat])
+    config.use_catalogs([cat])
     assert get_dataset("mybroad").trial_names() == ["02_undisturbed_slow_rotation_B"]

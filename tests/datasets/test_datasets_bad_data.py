@@ -16,8 +16,7 @@ from click.testing import CliRunner
 
 from imubench.cli import main
 from imubench.core import quat as Q
-from imubench.datasets import DatasetFormatError, get_dataset
-from imubench.datasets import consistency as C
+from imubench.datasets import DatasetFormatError, consistency, get_dataset
 
 #: case -> (dataset, the check or load error verify names, what run does: "fails" / "warns")
 MATRIX = {
@@ -136,7 +135,7 @@ def test_trials_json_that_is_a_list_is_a_named_error(tmp_path):
 # -- the checks as a plain function over a Trial -------------------------------------------------------------
 def test_checks_are_a_plain_function_over_a_trial(synthetic_trials):
     tr = synthetic_trials[4]                                   # fast_rotation_200hz
-    assert C.check_physics(tr) == []
+    assert consistency.check_physics(tr) == []
     cases = {
         "gyro_rate_scale": tr.replace(gyr=np.degrees(tr.gyr) / 10),   # 5.73 × too large: a wrong scale
         "gyro_rate_direction": tr.replace(quat_ref=Q.conj(tr.quat_ref)),
@@ -145,12 +144,12 @@ def test_checks_are_a_plain_function_over_a_trial(synthetic_trials):
         "acc_flat": tr.replace(acc=np.tile([0.0, 0.0, 9.81], (tr.n, 1))),
     }
     for check, bad in cases.items():
-        found = C.check_physics(bad)
+        found = consistency.check_physics(bad)
         assert check in [f.check for f in found], (check, found)
-    annotated = C.annotate(cases["gyro_rate_direction"])
+    annotated = consistency.annotate(cases["gyro_rate_direction"])
     assert annotated.meta["data_checks"]["findings"][0]["check"] == "gyro_rate_direction"
-    assert "gyro_rate_direction" in C.blocking_reason(annotated, uses_mag=False)
-    assert C.blocking_reason(C.annotate(tr), uses_mag=True) is None and C.data_warnings(tr) == ""
+    assert "gyro_rate_direction" in consistency.blocking_reason(annotated, uses_mag=False)
+    assert consistency.blocking_reason(consistency.annotate(tr), uses_mag=True) is None and consistency.data_warnings(tr) == ""
 
 
 # -- real data: no false alarm, and the margins ----------------------------------------------------------------
@@ -163,8 +162,8 @@ def test_real_trials_raise_no_false_alarm(shared_data, dataset):
         pytest.skip(f"{dataset} not under {shared_data}")
     for name in adapter.trials():
         tr = adapter.load_trial(name)
-        m = C.physics_measures(tr)
-        assert C.physics_findings(tr, m) == [], name
+        m = consistency.physics_measures(tr)
+        assert consistency.physics_findings(tr, m) == [], name
         assert 1 / 1.1 < m["rate_ratio"] < 1.1 and m["rate_residual"] < 0.7, (name, m)
         assert abs(m["rest_gravity_m_s2"] / 9.81 - 1) < 0.02 and m["gravity_direction_deg"] < 5, (name, m)
         assert m["longest_gap_s"] < 0.1 and m["acc_max_m_s2"] < 200, (name, m)

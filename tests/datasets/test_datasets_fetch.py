@@ -9,16 +9,23 @@ import zipfile
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
-import published_layouts as L
+import published_layouts
 import pytest
 from click.testing import CliRunner
 
 from imubench.cli import main
 from imubench.datasets import get_dataset
-from imubench.datasets.fetch import (ChecksumError, Download, FetchError, FetchUnavailableError, UnsafeArchiveError,
-                                     check_archive, download, extract_archive, fetch_dataset)
-
-import published_layouts as L
+from imubench.datasets.fetch import (
+    ChecksumError,
+    Download,
+    FetchError,
+    FetchUnavailableError,
+    UnsafeArchiveError,
+    check_archive,
+    download,
+    extract_archive,
+    fetch_dataset,
+)
 
 
 class Server:
@@ -91,7 +98,7 @@ def sha(data: bytes) -> str:
 def repoimu_zip(tmp_path) -> bytes:
     """A GitHub-style archive (top folder RepoIMU-<commit>/) of a RepoIMU fixture."""
     src = tmp_path / "src"
-    L.write_repoimu_tstick(src, "TStick_Test09_Trial2", L.motion(100.0, 8.0, seed=2), L.rotation((1, 0, 0), 2.0))
+    published_layouts.write_repoimu_tstick(src, "TStick_Test09_Trial2", published_layouts.motion(100.0, 8.0, seed=2), published_layouts.rotation((1, 0, 0), 2.0))
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("RepoIMU-e810189/", "")
@@ -268,7 +275,7 @@ def sassari_zip(tmp_path, stems=("fast_v4", "medium_v4", "slow_v4")) -> tuple[by
     top level next to LICENSE.txt, README.md and the set-up picture) and the files' blob ids."""
     src = tmp_path / "sassari-src"
     for i, stem in enumerate(stems):
-        L.write_sassari(src, stem, L.motion(100.0, 8.0, seed=30 + i))
+        published_layouts.write_sassari(src, stem, published_layouts.motion(100.0, 8.0, seed=30 + i))
     top = f"mimu_optical_dataset_caruso_sassari-{SASSARI_COMMIT}/"
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
@@ -296,6 +303,7 @@ def local_catalogue(tmp_path, monkeypatch, url: str, blobs: dict[str, str]):
 def test_git_blob_id_is_gits():
     import tempfile
     from pathlib import Path
+
     from imubench.datasets.readers import git_blob_sha1
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "f"

@@ -6,14 +6,13 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import published_layouts as L
+import published_layouts
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from imubench.core import quat as Q
 from imubench.core.trial import TrialValidationError
-from imubench.datasets import get_dataset
-from imubench.datasets import DatasetFormatError
+from imubench.datasets import DatasetFormatError, get_dataset
 
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 CORRUPTIONS = ("truncate", "garbage", "delete_cell", "blank_cell", "dup_row", "swap_rows", "drop_header")
@@ -35,7 +34,7 @@ def write_repo(root: Path, seed: int, n: int) -> Path:
     t, q, acc, gyr, mag = random_imu(seed, n)
     path = root / "repoimu" / "TStick" / "TStick_Test09_Trial3.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(L.REPO_HEAD + L.repoimu_rows(t, q, acc, gyr, mag, fmt="%.17g"))
+    path.write_text(published_layouts.REPO_HEAD + published_layouts.repoimu_rows(t, q, acc, gyr, mag, fmt="%.17g"))
     return path
 
 
@@ -46,9 +45,9 @@ def load_repo(root: Path):
 def write_euroc(root: Path, seed: int, n: int) -> Path:
     t, q, acc, gyr, mag = random_imu(seed, n)
     seq = root / "euroc" / "V2_02_medium"
-    m = L.Motion(t, q, gyr, acc, mag)
-    L.write_euroc_gt(seq, m)
-    return L.write_imu0(seq, m)
+    m = published_layouts.Motion(t, q, gyr, acc, mag)
+    published_layouts.write_euroc_gt(seq, m)
+    return published_layouts.write_imu0(seq, m)
 
 
 def load_euroc(root: Path):
@@ -57,7 +56,7 @@ def load_euroc(root: Path):
 
 def write_ridi(root: Path, seed: int, n: int) -> Path:
     t, q, acc, gyr, mag = random_imu(seed, n)
-    return L.write_ridi(root / "ridi", "tang_bag1", L.Motion(t, q, gyr, acc, 40 * mag))
+    return published_layouts.write_ridi(root / "ridi", "tang_bag1", published_layouts.Motion(t, q, gyr, acc, 40 * mag))
 
 
 def load_ridi(root: Path):
@@ -66,7 +65,7 @@ def load_ridi(root: Path):
 
 def write_oxiod(root: Path, seed: int, n: int) -> Path:
     t, q, acc, gyr, mag = random_imu(seed, n)
-    imu, _ = L.write_oxiod(root / "oxiod", "handbag", "data1", 2, L.Motion(t, q, gyr, acc, 40 * mag), Q.identity())
+    imu, _ = published_layouts.write_oxiod(root / "oxiod", "handbag", "data1", 2, published_layouts.Motion(t, q, gyr, acc, 40 * mag), Q.identity())
     return imu
 
 
@@ -182,8 +181,8 @@ def test_corrupted_csv_fails_clearly_or_loads_exactly_the_intact_rows(seed, n, a
 def test_ridi_csv_written_by_pandas_reads_back(tmp_path):
     """The unnamed first column of pandas' to_csv is ignored; float ns timestamps are exact."""
     t, q, acc, gyr, mag = random_imu(5, 50)
-    path = L.write_ridi(tmp_path / "ridi", "ma_hand3", L.Motion(t, q, gyr, acc, 40 * mag))
+    path = published_layouts.write_ridi(tmp_path / "ridi", "ma_hand3", published_layouts.Motion(t, q, gyr, acc, 40 * mag))
     df = pd.read_csv(path)
-    assert df.columns[0].startswith("Unnamed") and list(df.columns[1:]) == L.RIDI_COLUMNS
+    assert df.columns[0].startswith("Unnamed") and list(df.columns[1:]) == published_layouts.RIDI_COLUMNS
     tr = get_dataset("ridi", tmp_path).load_trial("ma_hand3")
     assert np.allclose(tr.t, t - t[0], atol=1e-9)

@@ -8,7 +8,7 @@ from imubench.core import quat as Q
 from imubench.core.trial import Trial
 from imubench.datasets.synthetic import SEED, SPECS, generate_trial
 from imubench.estimators import get_estimator
-from imubench.estimators.classical import conventions as C
+from imubench.estimators.classical import conventions
 from imubench.estimators.classical import ekf as ekf_mod
 from imubench.estimators.classical._common import quat_from_acc_mag, sample_periods
 from imubench.estimators.floors import tilt_from_acc
@@ -54,7 +54,7 @@ def test_madgwick_matches_ahrs(trial, name, use_mag, beta):
     s = trial.sensors()
     q0 = start_attitude(s, use_mag)
     q = get_estimator(name, beta=beta, q0=tuple(q0)).estimate(trial)
-    ref = C.ahrs_madgwick(s.gyr, s.acc, s.mag if use_mag else None, sample_periods(s), q0, beta)
+    ref = conventions.ahrs_madgwick(s.gyr, s.acc, s.mag if use_mag else None, sample_periods(s), q0, beta)
     assert same_rotation(q, ref) <= PARITY_TOL
 
 
@@ -64,7 +64,7 @@ def test_mahony_matches_ahrs(trial, name, use_mag, kp, ki):
     s = trial.sensors()
     q0 = start_attitude(s, use_mag)
     q = get_estimator(name, kp=kp, ki=ki, q0=tuple(q0)).estimate(trial)
-    ref = C.ahrs_mahony(s.gyr, s.acc, s.mag if use_mag else None, sample_periods(s), q0, kp, ki)
+    ref = conventions.ahrs_mahony(s.gyr, s.acc, s.mag if use_mag else None, sample_periods(s), q0, kp, ki)
     assert same_rotation(q, ref) <= PARITY_TOL
 
 
@@ -86,7 +86,7 @@ def test_exact_zero_gyro_converges_where_ahrs_does_not(name):
     wrong = np.array([1.0, 0.0, 0.0, 0.0])  # level, 30° off
     params = {"beta": 0.1} if name == "madgwick" else {"kp": 1.0, "ki": 1e-3}
     ours = get_estimator(name, q0=tuple(wrong), **params).estimate(tr)
-    ref_fn = C.ahrs_madgwick if name == "madgwick" else C.ahrs_mahony
+    ref_fn = conventions.ahrs_madgwick if name == "madgwick" else conventions.ahrs_mahony
     ref = ref_fn(s.gyr, s.acc, None, sample_periods(s), wrong, *params.values())
     from imubench.core.metrics import error_angles
     incl_ours = np.degrees(error_angles(ours[-1:], tr.quat_ref[-1:])["inclination"][0])
@@ -190,9 +190,9 @@ def test_broad_initial_quat_uses_columns_as_broad_does():
     q_true = Q.normalize(np.array([0.9, 0.1, 0.2, -0.3]))
     acc = Q.rotate(Q.conj(q_true), [0.0, 0.0, 9.81])
     mag = Q.rotate(Q.conj(q_true), [0.0, 22.0, -40.0])
-    q = C.broad_initial_quat(acc, mag)
+    q = conventions.broad_initial_quat(acc, mag)
     assert np.isclose(np.linalg.norm(q), 1.0)
     # the stacked-columns matrix is the transpose of the sensor -> (S, E, U) rotation
     q_seu = Q.mul(Q.from_heading(np.radians(90.0)), q_true)   # ENU -> (S,E,U) is +90° about up
-    expected = C.nwu_to_enu(Q.conj(q_seu))
+    expected = conventions.nwu_to_enu(Q.conj(q_seu))
     assert same_rotation(q, expected) < 1e-12

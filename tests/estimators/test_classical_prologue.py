@@ -42,7 +42,7 @@ def test_triad_q0_matches_the_numpy_triad_to_rounding():
     rng = np.random.default_rng(1)
     acc = rng.normal(size=(3000, 3)) * rng.uniform(0.05, 40.0, (3000, 1))
     mag = rng.normal(size=(3000, 3)) * rng.uniform(1.0, 80.0, (3000, 1))
-    for a, m in zip(acc, mag):
+    for a, m in zip(acc, mag, strict=True):
         got = quat_from_acc_mag(a, m)
         assert got[0] >= 0 and abs(np.linalg.norm(got) - 1) < 4e-16
         assert np.max(np.abs(got - numpy_triad(a, m))) < 1e-15, (a, m)

@@ -6,14 +6,14 @@ import pytest
 
 from imubench.core import quat as Q
 from imubench.core.metrics import error_angles
-from imubench.estimators import checks as K
+from imubench.estimators import checks
 from imubench.estimators.base import Estimator, EstimatorTags
 from imubench.estimators.floors import tilt_from_acc
 
 
-@K.parametrize_with_checks()
+@checks.parametrize_with_checks()
 def test_estimator_conformance(name, check):
-    K.pytest_run_check(name, check)
+    checks.pytest_run_check(name, check)
 
 
 class _Base(Estimator):
@@ -128,67 +128,67 @@ BROKEN = {
 
 
 def test_every_check_has_a_broken_estimator():
-    assert set(BROKEN) == {c.name for c in K.CHECKS}
+    assert set(BROKEN) == {c.name for c in checks.CHECKS}
 
 
 @pytest.mark.parametrize("check, broken", [pytest.param(c, b, id=f"{c}-{b.__name__}")
                                            for c in sorted(BROKEN) for b in BROKEN[c]])
 def test_each_check_rejects_its_broken_estimator(check, broken):
-    func = next(c.func for c in K.CHECKS if c.name == check)
+    func = next(c.func for c in checks.CHECKS if c.name == check)
     with pytest.raises(AssertionError):
         func(broken())
 
 
 def test_the_new_broken_estimators_fail_for_their_defect():
     """Unbroken, they pass; broken, the check names the defect."""
-    K.check_params(_Base())
-    K.check_estimate_grid(_WithGain())
+    checks.check_params(_Base())
+    checks.check_estimate_grid(_WithGain())
     with pytest.raises(AssertionError, match="tagged causal with lookahead_samples = 5"):
-        K.check_params(_CausalWithLookahead())
+        checks.check_params(_CausalWithLookahead())
     with pytest.raises(AssertionError, match="per-setting parameters ignored"):
-        K.check_estimate_grid(_IgnoresSettings())
-    assert K._grid_settings(_WithGain(), K.motion_trial()) == [{"gain": 0.8}, {}]
-    assert K._grid_settings(_Base(), K.motion_trial()) == [{}, {}]
+        checks.check_estimate_grid(_IgnoresSettings())
+    assert checks._grid_settings(_WithGain(), checks.motion_trial()) == [{"gain": 0.8}, {}]
+    assert checks._grid_settings(_Base(), checks.motion_trial()) == [{}, {}]
 
 
 def test_zero_gyro_defect_is_caught_only_by_the_zero_gyro_check():
-    K.check_static_tilt(_HoldsOnZeroGyro())  # nonzero gyro: fine
+    checks.check_static_tilt(_HoldsOnZeroGyro())  # nonzero gyro: fine
     with pytest.raises(AssertionError, match="exact-zero"):
-        K.check_zero_gyro(_HoldsOnZeroGyro())
+        checks.check_zero_gyro(_HoldsOnZeroGyro())
 
 
 def test_check_trials_are_consistent():
     """The check trials' sensors agree with their references (noise-free ones exactly)."""
-    tr = K.rotation_trial()
-    acc_pred = Q.rotate(Q.conj(tr.quat_ref), [0.0, 0.0, K.GRAVITY])
+    tr = checks.rotation_trial()
+    acc_pred = Q.rotate(Q.conj(tr.quat_ref), [0.0, 0.0, checks.GRAVITY])
     np.testing.assert_allclose(tr.acc, acc_pred, atol=1e-9)
-    mag_pred = Q.rotate(Q.conj(tr.quat_ref), K.FIELD_ENU)
+    mag_pred = Q.rotate(Q.conj(tr.quat_ref), checks.FIELD_ENU)
     np.testing.assert_allclose(tr.mag, mag_pred, atol=1e-9)
-    st = K.static_tilt_trial(100.0, zero_gyro=True)
+    st = checks.static_tilt_trial(100.0, zero_gyro=True)
     assert np.all(st.gyr == 0.0)
     first_tilt_error = np.degrees(error_angles(tilt_from_acc(st.acc[:1]), st.quat_ref[:1])["inclination"][0])
     assert first_tilt_error > 10.0  # estimators start wrong
     incl = np.degrees(np.arccos(np.clip(Q.rotate(st.quat_ref[-1], [0.0, 0.0, 1.0])[2], -1, 1)))
     assert incl == pytest.approx(35.0, abs=1e-6)
     # a 6D trial really has no magnetometer, the degenerate one has exact zeros
-    assert K.motion_trial(mag=False).mag is None
-    d = K.degenerate_trial()
+    assert checks.motion_trial(mag=False).mag is None
+    d = checks.degenerate_trial()
     assert all(np.any(np.all(x == 0, axis=1)) for x in (d.acc, d.mag, d.gyr))
 
 
 def test_expected_failures_name_real_checks():
     from imubench.estimators.base import _REGISTRY
-    for name in K.list_estimators():
+    for name in checks.list_estimators():
         obj = _REGISTRY[name]
         if isinstance(obj, type):
-            K.expected_failures(name, obj)  # raises on unknown check names
+            checks.expected_failures(name, obj)  # raises on unknown check names
     with pytest.raises(ValueError, match="unknown checks"):
-        K.expected_failures("x", type("X", (), {"expected_failed_checks": {"check_nothing": "?"}}))
+        checks.expected_failures("x", type("X", (), {"expected_failed_checks": {"check_nothing": "?"}}))
 
 
 def test_check_estimator_reports_all_checks():
-    res = K.check_estimator("acc")
-    assert [r.check for r in res] == [c.name for c in K.CHECKS]
+    res = checks.check_estimator("acc")
+    assert [r.check for r in res] == [c.name for c in checks.CHECKS]
     status = {r.check: r.status for r in res}
     assert status["check_rotation_tracked"] == "xfailed"
     assert status["check_heading_north"] == "skipped"

@@ -34,7 +34,7 @@ def test_grid_kernel_equals_one_estimate_per_setting(trials, name):
     assert est.grid_kernel is not None
     settings = GRIDS[name]
     out = est.estimate_grid(trials, settings)
-    for tr, q in zip(trials, out):
+    for tr, q in zip(trials, out, strict=True):
         assert q.shape == (len(settings), tr.n, 4)
         rows = [est.clone(**s).estimate(tr) for s in settings]
         for p, row in enumerate(rows):
@@ -47,7 +47,7 @@ def test_a_one_setting_grid_takes_the_scalar_kernel_and_agrees(trials):
     est = get_estimator("madgwick")
     one = est.estimate_grid(trials[:2], [{"beta": 0.2}])
     two = est.estimate_grid(trials[:2], [{"beta": 0.2}, {"beta": 0.05}])
-    for a, b in zip(one, two):
+    for a, b in zip(one, two, strict=True):
         assert a.flags.c_contiguous and np.array_equal(_bits(a[0]), _bits(b[0]))
 
 

@@ -8,8 +8,7 @@ from click.testing import CliRunner
 
 import imubench
 import imubench.cli
-from imubench.estimators import Estimator, EstimatorTags, get_estimator
-from imubench.estimators import checks as K
+from imubench.estimators import Estimator, EstimatorTags, checks, get_estimator
 
 torch = pytest.importorskip("torch")
 
@@ -78,11 +77,11 @@ def test_checks_use_the_instance_tags(monkeypatch):
             import numpy as np
             return np.tile([1.0, 0.0, 0.0, 0.0], (s.n, 1))
 
-    monkeypatch.setattr(K, "make_estimator", lambda name: {"declared": Declared, "bounded": Bounded}[name]())
-    monkeypatch.setattr(K, "estimator_class", lambda name: {"declared": Declared, "bounded": Bounded}[name])
-    assert K.run_check("declared", "check_causal").status == "skipped"
-    assert K.run_check("bounded", "check_causal").status == "passed"
-    assert "check_causal" in [c.name for c in K.checks_for("bounded")]
+    monkeypatch.setattr(checks, "make_estimator", lambda name: {"declared": Declared, "bounded": Bounded}[name]())
+    monkeypatch.setattr(checks, "estimator_class", lambda name: {"declared": Declared, "bounded": Bounded}[name])
+    assert checks.run_check("declared", "check_causal").status == "skipped"
+    assert checks.run_check("bounded", "check_causal").status == "passed"
+    assert "check_causal" in [c.name for c in checks.checks_for("bounded")]
 
 
 def test_estimators_listing_shows_the_shipped_checkpoints_lookahead(window20, tmp_path, monkeypatch):

@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 from imubench.cli import main
 from imubench.core.errors import UsageError
-from imubench.estimators import checks as K
+from imubench.estimators import checks
 from imubench.estimators.base import Estimator, EstimatorTags, Param, estimator_class, list_estimators
 from imubench.runner.plan import plan_jobs
 
@@ -125,10 +125,10 @@ def test_conformance_check_wants_declarations():
             self.gain = gain
 
     with pytest.raises(AssertionError, match="param_spec does not declare"):
-        K.check_params(Undeclared())
+        checks.check_params(Undeclared())
     Undeclared.param_spec = {"gain": Param("float", 0.0)}
     with pytest.raises(AssertionError, match="defaults outside their declared range"):
-        K.check_params(Undeclared())
+        checks.check_params(Undeclared())
 
 
 def test_vqf_bad_tau_acc_is_an_error_not_an_abort():

@@ -24,16 +24,14 @@ The kernels keep no state between calls and never read ``out``.
 """
 from __future__ import annotations
 
-from typing import Any, Callable, ClassVar, Mapping, Sequence
-
 import math
 import weakref
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, ClassVar
 
 import numpy as np
 
 from ...core.jit import njit
-from ...core import quat as Q
-from ...core.quat import tilt_from_acc
 from ...core.trial import Sensors
 from ..base import Estimator, EstimatorInputError
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from ...core.trial import Sensors
 from ..base import Estimator, EstimatorTags, Param, register_estimator
-from . import conventions as C
+from . import conventions
 
 __all__ = ["AhrsComplementary"]
 
@@ -34,4 +34,4 @@ class AhrsComplementary(Estimator):
         self.gain = gain
 
     def _estimate(self, s: Sensors) -> np.ndarray:
-        return C.ahrs_complementary(s.gyr, s.acc, s.fs, self.gain)
+        return conventions.ahrs_complementary(s.gyr, s.acc, s.fs, self.gain)

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 
-
 from ...core.jit import njit
 from ..base import EstimatorTags, Param, register_estimator
 from ._common import CompiledFilter, exp_half_step
@@ -80,8 +79,10 @@ def cf_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover -
                     if mx != 0.0 or my != 0.0 or mz != 0.0:
                         # horizontal part of R(q) m (q is not yet renormalised: R is scaled by |q|²,
                         # which the normalisation of l removes)
-                        lx = (w * w + x * x - y * y - z * z) * mx + 2.0 * (x * y - w * z) * my + 2.0 * (x * z + w * y) * mz
-                        ly = 2.0 * (x * y + w * z) * mx + (w * w - x * x + y * y - z * z) * my + 2.0 * (y * z - w * x) * mz
+                        lx = ((w * w + x * x - y * y - z * z) * mx + 2.0 * (x * y - w * z) * my
+                              + 2.0 * (x * z + w * y) * mz)
+                        ly = (2.0 * (x * y + w * z) * mx + (w * w - x * x + y * y - z * z) * my
+                              + 2.0 * (y * z - w * x) * mz)
                         ln2 = lx * lx + ly * ly
                         if ln2 > 0.0:
                             inv = 1.0 / math.sqrt(ln2)

@@ -23,7 +23,8 @@ What the references do (and what the adapters below undo):
 """
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 

@@ -29,7 +29,8 @@ the first sample (or ``q0``), ``b = 0``. ``backend="numba"`` (default) runs the 
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -137,7 +138,8 @@ def ekf_filterpy(gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray | None, dt: n
                 m = mag[k] / mn
                 psi, H, n2 = _heading_terms(ekf.x[:4, 0], m)
                 if n2 > HORIZONTAL_EPS:
-                    ekf.update(np.zeros((1, 1)), HJacobian=lambda x: H, Hx=lambda x: np.array([[psi]]),
+                    ekf.update(np.zeros((1, 1)), HJacobian=lambda x: H,  # noqa: B023 - used in this update
+                               Hx=lambda x: np.array([[psi]]),  # noqa: B023
                                R=np.array([[(mag_noise / mn) ** 2 / n2]]))
                     ekf.x[:4] /= np.linalg.norm(ekf.x[:4])
         out[k] = ekf.x[:4, 0]

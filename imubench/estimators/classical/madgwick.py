@@ -5,9 +5,10 @@ normalised gradient of ``½‖f‖²``, Euler-integrated, then renormalised. The
 stacks ``f_g = Rᵀ e_z − â`` (gravity; ``â`` the normalised specific force, which points up
 at rest) and, in 9D, ``f_m = Rᵀ b − m̂`` with the earth-frame reference field
 ``b = (√(h_x² + h_y²), 0, h_z)``, ``h = R m̂``, in Madgwick's frame NWU (north along +x); the
-kernel converts from and to sensor -> ENU at its boundaries. Exact-zero accelerometer samples skip the correction; exact-zero magnetometer samples
-fall back to the 6D step; the gyroscope is integrated whatever its value (``ahrs`` skips the
-whole update on an exact-zero gyroscope sample, so a static trial never converges there).
+kernel converts from and to sensor -> ENU at its boundaries. Exact-zero accelerometer samples skip
+the correction; exact-zero magnetometer samples fall back to the 6D step; the gyroscope is
+integrated whatever its value (``ahrs`` skips the whole update on an exact-zero gyroscope
+sample, so a static trial never converges there).
 A gradient of norm ≤ 1e-12 (estimate and measurement agree to ~1e-12 rad, e.g. at sample 0
 when the initial attitude was computed from it) gives no step: normalised, its direction
 would be rounding noise, and Madgwick's C code and ``ahrs`` step by ``β Δt`` along it.
@@ -20,7 +21,6 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
 from ...core.jit import njit

@@ -11,7 +11,7 @@ import numpy as np
 
 from ...core.trial import Sensors
 from ..base import Estimator, EstimatorTags, Param, register_estimator
-from . import conventions as C
+from . import conventions
 from ._common import as_bool
 
 __all__ = ["VQF6D", "VQF9D", "VQFOffline", "VQFOffline9D"]
@@ -45,7 +45,7 @@ class _VQFBase(Estimator):
         return p
 
     def _estimate(self, s: Sensors) -> np.ndarray:
-        run = C.vqf_offline if self.offline else C.vqf_online
+        run = conventions.vqf_offline if self.offline else conventions.vqf_online
         return run(s.gyr, s.acc, s.mag if self.tags.uses_mag else None, 1.0 / s.fs, self.vqf_params())
 
 

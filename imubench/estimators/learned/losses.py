@@ -27,11 +27,11 @@ about 0.05° of error, where ``acos``'s slope would otherwise be infinite.
 """
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 
-from . import tquat as TQ
+from . import tquat
 
 __all__ = ["LOSSES", "get_loss", "ACOS_EPS", "SQRT_EPS"]
 
@@ -42,7 +42,7 @@ LossFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 
 def _ew(q: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
-    return TQ.error_quat(q, p)
+    return tquat.error_quat(q, p)
 
 
 def qip(q, p):

@@ -28,7 +28,12 @@ from ..base import Estimator, EstimatorTags, Param
 from .checkpoint import CheckpointError, load_checkpoint
 from .windows import interpolate_strided, pad_edges, strided_targets, window_split, window_view
 
-__all__ = ["ModelAEstimator", "ModelBEstimator", "ModelCEstimator", "GRUEstimator", "GatedCFEstimator", "RIANNEstimator",
+#: why a yaw-free network cannot pass the rotation-tracking check
+YAW_FREE_REASON = ("yaw-free output (ZYX yaw set to 0 by construction, as in the authors' code): the heading part "
+                   "of a rotation about a tilted axis is never followed, so total_aligned cannot be small")
+
+__all__ = ["ModelAEstimator", "ModelBEstimator", "ModelCEstimator", "GRUEstimator", "GatedCFEstimator",
+           "RIANNEstimator",
            "WEIGHTS_DIR", "shipped_weights", "resolve_device", "GRUStream", "TrialKeySet"]
 
 class TrialKeySet(frozenset):
@@ -91,7 +96,7 @@ class _LearnedBase(Estimator):
         return file_sha256(self._weights_path())
 
     @classmethod
-    def from_network(cls, net: torch.nn.Module, metadata: dict[str, Any] | None = None, **params: Any) -> "_LearnedBase":
+    def from_network(cls, net: torch.nn.Module, metadata: dict[str, Any] | None = None, **params: Any) -> _LearnedBase:
         """An estimator around an in-memory network (training-time validation, tests)."""
         est = cls(**params)
         est.__dict__["_loaded"] = ((str(est.weights), str(est.device)), net, dict(metadata or {}))
@@ -130,7 +135,7 @@ class _WindowEstimator(_LearnedBase):
                              "inclination error at rest (docs/learned.md)",
         "check_zero_gyro": "shipped window network (reduced width, ~11 min CPU training) leaves 3-10 deg of "
                            "inclination error at rest (docs/learned.md)",
-        "check_rotation_tracked": "yaw-free output (ZYX yaw set to 0 by construction, as in the authors' code): the heading part of a rotation about a tilted axis is never followed, so total_aligned cannot be small",
+        "check_rotation_tracked": YAW_FREE_REASON,
     }
 
     tags = EstimatorTags(family="learned", causal=False, lookahead_samples=50, trainable=True, estimates_heading=False)
@@ -196,9 +201,10 @@ class GRUEstimator(_LearnedBase):
     """RIANN-style GRU trained by imubench: causal, stateful, inputs acc, gyr and dt per sample."""
 
     expected_failed_checks: ClassVar[dict[str, str]] = {
-        "check_static_tilt": "shipped GRU (24 min CPU training, 286 and 100 Hz data only) leaves 4.3 deg at rest at 50 Hz",
+        "check_static_tilt": "shipped GRU (24 min CPU training, 286 and 100 Hz data only) leaves 4.3 deg at rest "
+                             "at 50 Hz",
         "check_zero_gyro": "shipped GRU (24 min CPU training) leaves 1.2 deg at rest with an exact-zero gyroscope",
-        "check_rotation_tracked": "yaw-free output (ZYX yaw set to 0 by construction, as in the authors' code): the heading part of a rotation about a tilted axis is never followed, so total_aligned cannot be small",
+        "check_rotation_tracked": YAW_FREE_REASON,
     }
 
     arch = "gru"
@@ -220,7 +226,7 @@ class GRUEstimator(_LearnedBase):
         stream = self.stream()
         return stream.update(s.acc, s.gyr, s.dt, chunk=int(self.chunk))
 
-    def stream(self) -> "GRUStream":
+    def stream(self) -> GRUStream:
         """A streaming runner starting from the zero state (feed samples as they arrive)."""
         return GRUStream(self._net())
 
@@ -256,7 +262,7 @@ class GatedCFEstimator(_LearnedBase):
     a numba kernel (float64)."""
 
     expected_failed_checks: ClassVar[dict[str, str]] = {
-        "check_rotation_tracked": "yaw-free output (ZYX yaw set to 0 by construction, as in the authors' code): the heading part of a rotation about a tilted axis is never followed, so total_aligned cannot be small",
+        "check_rotation_tracked": YAW_FREE_REASON,
     }
 
     arch = "grucf"

@@ -22,7 +22,7 @@ import torch
 from torch import nn
 
 from ...core.constants import NOMINAL_GRAVITY
-from . import tquat as TQ
+from . import tquat
 
 __all__ = ["ModelA", "ModelB", "ModelC", "RiannGRU", "GatedCF", "NETWORKS", "build_network", "GaussianNoise",
            "NORMALISATION"]
@@ -95,8 +95,8 @@ class WindowNet(nn.Module):
     def _head(q: torch.Tensor, normalise_first: bool = True) -> torch.Tensor:
         """Dense(4) output -> unit quaternion with ZYX yaw = 0."""
         if normalise_first:
-            return TQ.normalize(TQ.remove_heading(TQ.normalize(q)))
-        return TQ.normalize(TQ.remove_heading(q))
+            return tquat.normalize(tquat.remove_heading(tquat.normalize(q)))
+        return tquat.normalize(tquat.remove_heading(q))
 
 
 class ModelA(WindowNet):
@@ -114,7 +114,8 @@ class ModelA(WindowNet):
     def __init__(self, window: int = 100, filters: int = 128, kernel: int = 11, lstm: int = 128,
                  dense: int = 256, pool: int = 3, dropout: float = 0.2, noise_std: float = 0.25):
         super().__init__(window, noise_std)
-        self.filters, self.kernel, self.lstm, self.dense, self.pool, self.dropout_p = filters, kernel, lstm, dense, pool, dropout
+        self.filters, self.kernel, self.lstm, self.dense = filters, kernel, lstm, dense
+        self.pool, self.dropout_p = pool, dropout
         self.axis_conv = _same_conv(6, 6 * filters, kernel, groups=6)
         self.mish = nn.Mish()
         self.pool_layer = nn.MaxPool1d(pool)
@@ -255,7 +256,7 @@ class RiannGRU(nn.Module):
                        self.noise_gyr(gyr) * NORMALISATION["gyr_scale"],
                        (dt * NORMALISATION["dt_scale"]).unsqueeze(-1).to(acc.dtype)], dim=-1)
         h, state = self.gru(x, state)
-        q = TQ.normalize(TQ.remove_heading(TQ.normalize(self.out(h))))
+        q = tquat.normalize(tquat.remove_heading(tquat.normalize(self.out(h))))
         return q, state
 
 
@@ -313,7 +314,8 @@ class GatedCF(nn.Module):
                  max_ki: float = 0.05, tau_rest: float = 0.5, rest_gyr: float = 0.035, rest_acc: float = 0.5,
                  rest_time: float = 1.5, rest_memory: float = 10.0, bias_forget: float = 100.0):
         super().__init__()
-        self.hidden, self.tau_acc, self.max_rate, self.max_bias = hidden, float(tau_acc), float(max_rate), float(max_bias)
+        self.hidden, self.tau_acc = hidden, float(tau_acc)
+        self.max_rate, self.max_bias = float(max_rate), float(max_bias)
         self.max_ki, self.tau_rest, self.rest_gyr = float(max_ki), float(tau_rest), float(rest_gyr)
         self.rest_acc, self.rest_time = float(rest_acc), float(rest_time)
         self.rest_memory, self.bias_forget = float(rest_memory), float(bias_forget)
@@ -336,10 +338,10 @@ class GatedCF(nn.Module):
         up = torch.zeros_like(a0)
         up[:, 2] = 1.0
         if q0 is None:
-            q = TQ.normalize(torch.cat([1.0 + a0[:, 2:3], torch.linalg.cross(a0, up)], dim=-1))
+            q = tquat.normalize(torch.cat([1.0 + a0[:, 2:3], torch.linalg.cross(a0, up)], dim=-1))
             a_lp = up * n0
         else:
-            q = TQ.normalize(q0)
+            q = tquat.normalize(q0)
             a_lp = up * NOMINAL_GRAVITY
         zeros = acc0.new_zeros(acc0.shape[0], 3)
         return (q, a_lp, acc0.new_zeros(acc0.shape[0], self.hidden), zeros, zeros.clone(), acc0.clone(),
@@ -356,7 +358,7 @@ class GatedCF(nn.Module):
         outs = []
         for k in range(acc.shape[1]):
             a, w, d = acc[:, k], gyr[:, k], dt[:, k:k + 1]
-            q = TQ.normalize(TQ.mul(q, _exp_rotvec((w - bias) * d)))
+            q = tquat.normalize(tquat.mul(q, _exp_rotvec((w - bias) * d)))
             a_e = _rotate(q, a)
             a_lp = a_lp + (1.0 - torch.exp(-d / self.tau_acc)) * (a_e - a_lp)
             u = a_lp / a_lp.norm(dim=-1, keepdim=True).clamp_min(1e-9)
@@ -376,17 +378,18 @@ class GatedCF(nn.Module):
             h = self.cell(x, h)
             out = self.head(h)
             rate = self.max_rate * torch.sigmoid(out[:, :1])
-            t_mem = torch.where(rest > 0, (t_mem + d).clamp_max(self.rest_memory), t_mem * torch.exp(-d / self.bias_forget))
+            t_mem = torch.where(rest > 0, (t_mem + d).clamp_max(self.rest_memory),
+                                t_mem * torch.exp(-d / self.bias_forget))
             k_rest = rest * torch.sigmoid(out[:, 1:2]) * d / t_mem.clamp_min(1e-9)
             k_i = self.max_ki * torch.sigmoid(out[:, 2:3])
-            bias = bias + k_rest * (g_lp - bias) - k_i * d * _rotate(TQ.conj(q), err)
+            bias = bias + k_rest * (g_lp - bias) - k_i * d * _rotate(tquat.conj(q), err)
             bias = bias.clamp(-self.max_bias, self.max_bias)
             corr = _exp_rotvec(err * (1.0 - torch.exp(-rate * d)))
-            q = TQ.normalize(TQ.mul(corr, q))
+            q = tquat.normalize(tquat.mul(corr, q))
             a_lp = _rotate(corr, a_lp)
             outs.append(q)
         qs = torch.stack(outs, dim=1)
-        return TQ.normalize(TQ.remove_heading(qs)), (q, a_lp, h, bias, g_lp, s_lp, t_rest, t_mem)
+        return tquat.normalize(tquat.remove_heading(qs)), (q, a_lp, h, bias, g_lp, s_lp, t_rest, t_mem)
 
 
 NETWORKS: dict[str, type[nn.Module]] = {cls.arch: cls for cls in (ModelA, ModelB, ModelC, RiannGRU, GatedCF)}
