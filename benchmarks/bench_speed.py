@@ -114,9 +114,11 @@ def metric_pass(trials, repeats: int, n_set: int = 30) -> list[dict]:
             return out
         t = compare({"previous": previous, "now": lambda: FM.grid_metrics(view, tr.quat_ref, tr.eval_mask, metrics)},
                     repeats=repeats)
-        same = bool(np.array_equal(previous(), FM.grid_metrics(view, tr.quat_ref, tr.eval_mask, metrics), equal_nan=True))
+        same = bool(np.array_equal(previous(), FM.grid_metrics(view, tr.quat_ref, tr.eval_mask, metrics),
+                                   equal_nan=True))
         rows.append({"trial": tr.name, "settings": n_set, "samples": tr.n,
-                     "numpy copy + pass s": t["previous"]["median_s"], "compiled reorder + pass s": t["now"]["median_s"],
+                     "numpy copy + pass s": t["previous"]["median_s"],
+                     "compiled reorder + pass s": t["now"]["median_s"],
                      "speed-up": t["previous"]["median_s"] / t["now"]["median_s"], "identical": same})
     return rows
 
@@ -176,7 +178,8 @@ def tune_wall(repeats: int) -> list[dict]:
     root = data_root()
     if root is None:
         return []
-    cmd = [sys.executable, "-c", "from imubench.cli import main; main()", "tune", "--estimator", "madgwick", "--datasets", "broad",
+    cmd = [sys.executable, "-c", "from imubench.cli import main; main()", "tune", "--estimator", "madgwick",
+           "--datasets", "broad",
            "--grid", "beta=0.01:0.30:30", "--data-root", str(root)]
     subprocess.run(cmd, check=True, capture_output=True)          # warm numba's cache
     walls = []

@@ -51,8 +51,8 @@ def check_cmd(run_dir, baseline_path, tolerance, abs_tolerance, update, include_
     if update:
         previous = read_baseline(path) if path.is_file() else None
         old_tol = (previous or {}).get("tolerance", {})
-        base = make_baseline(df, manifest, include_learned=include_learned, previous=previous,
-                             tolerance=tolerance if tolerance is not None else old_tol.get("relative", DEFAULT_TOLERANCE),
+        rel = tolerance if tolerance is not None else old_tol.get("relative", DEFAULT_TOLERANCE)
+        base = make_baseline(df, manifest, include_learned=include_learned, previous=previous, tolerance=rel,
                              abs_tolerance=abs_tolerance if abs_tolerance is not None
                              else old_tol.get("absolute_deg", DEFAULT_ABS_TOLERANCE))
         write_baseline(path, base)

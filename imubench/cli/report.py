@@ -84,8 +84,8 @@ def report_cmd(run_dir, fmt, metric, estimators, trials, datasets, by, tags, gro
     """Tables shaped like the paper's Tables 4–9 and boxplots like its Figures 14–18.
 
     RUN_DIR defaults to the newest run under ./results. With --compare RUN_A RUN_B, a diff
-    table of two runs instead. --estimators, --trials and --datasets select rows of either. Exit code 3 (after the tables)
-    when some of the run's jobs failed.
+    table of two runs instead. --estimators, --trials and --datasets select rows of either. Exit
+    code 3 (after the tables) when some of the run's jobs failed.
     """
 
     def select(df, strict=True):

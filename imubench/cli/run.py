@@ -33,10 +33,12 @@ from .common import (
 @click.option("--estimators", "-e", callback=csv_list,
               help="Comma-separated estimator names (see `imubench estimators`); NAME@TAG adds a labelled variant "
                    "(madgwick,madgwick@tuned), whose parameters --set/--params key by that label.")
-@click.option("--datasets", "-d", callback=csv_list, help="Comma-separated dataset specs: NAME or NAME:SPLIT (e.g. broad:test).")
+@click.option("--datasets", "-d", callback=csv_list,
+              help="Comma-separated dataset specs: NAME or NAME:SPLIT (e.g. broad:test).")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
 @CATALOG
-@click.option("--data-root", type=click.Path(file_okay=False), default=None, help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")
+@click.option("--data-root", type=click.Path(file_okay=False), default=None,
+              help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="Run directory (default results/<run-id>).")
 @click.option("--set", "set_", multiple=True, metavar="EST.PARAM=VALUE",
               help="Estimator parameter by label, repeatable: --set madgwick.beta=0.03 --set madgwick@tuned.beta=0.05; "
@@ -56,7 +58,8 @@ from .common import (
 @click.option("--metric", type=click.Choice(list(METRICS)), default="inclination", show_default=True,
               help="Metric of the printed table.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no table.")
-@click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None, help="Write one JSON line per finished job.")
+@click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None,
+              help="Write one JSON line per finished job.")
 @plugin_option
 @user_errors
 def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, executor, jobs, scheduler, no_cache,

@@ -19,7 +19,8 @@ from .common import CATALOG, command_line, console, csv_list, plugin_option, run
               help="Comma-separated estimator names or labelled variants (NAME@TAG).")
 @click.option("--datasets", "-d", required=True, callback=csv_list, help="Dataset specs, e.g. broad:test,synthetic.")
 @click.option("--vary", required=True, help="NAME=V1,V2,…[UNIT], e.g. rate=50,100,200,286 or gyro_bias=0,0.5,1deg/s.")
-@click.option("--with", "base", multiple=True, help="Extra transform applied in every run, repeatable (e.g. gyro_noise=0.01).")
+@click.option("--with", "base", multiple=True,
+              help="Extra transform applied in every run, repeatable (e.g. gyro_noise=0.01).")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
 @CATALOG
 @click.option("--data-root", type=click.Path(file_okay=False), default=None,

@@ -28,7 +28,8 @@ def _net_options(values) -> dict:
 
 
 @click.command("train")
-@click.option("--model", "-m", default=None, help="modela, modelb, modelc, gru or grucf (case-insensitive); required unless --reproduce.")
+@click.option("--model", "-m", default=None,
+              help="modela, modelb, modelc, gru or grucf (case-insensitive); required unless --reproduce.")
 @click.option("--datasets", "-d", default=None, callback=csv_list,
               help="Comma-separated dataset specs, e.g. broad:train,repoimu:train; required unless --reproduce.")
 @click.option("--out", required=True, type=click.Path(file_okay=False),
@@ -36,49 +37,64 @@ def _net_options(values) -> dict:
 @CATALOG
 @click.option("--data-root", type=click.Path(file_okay=False), default=None, help="Folder holding the real datasets.")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
-@click.option("--exclude", callback=csv_list, default=None, help="Globs on trial keys (dataset/name, comma-separated) to leave out.")
+@click.option("--exclude", callback=csv_list, default=None,
+              help="Globs on trial keys (dataset/name, comma-separated) to leave out.")
 @click.option("--epochs", type=int, default=50, show_default=True, help="Passes over the training data.")
-@click.option("--loss", default="qme", show_default=True, help="qip, qipa, qme, qmea, qmeant, incl, qsgd, qsgd2, qipmse.")
-@click.option("--batch-size", type=int, default=None, help="Windows (A/B/C; default 500) or sequences (GRU; default 32) per batch.")
+@click.option("--loss", default="qme", show_default=True,
+              help="qip, qipa, qme, qmea, qmeant, incl, qsgd, qsgd2, qipmse.")
+@click.option("--batch-size", type=int, default=None,
+              help="Windows (A/B/C; default 500) or sequences (GRU; default 32) per batch.")
 @click.option("--lr", type=float, default=0.00156, show_default=True, help="Adam learning rate.")
 @click.option("--lr-schedule", type=click.Choice(["constant", "cosine"]), default="constant", show_default=True,
               help="Learning rate over the epochs: constant, or cosine decay to 1 % of --lr.")
 @click.option("--weight-decay", type=float, default=0.0, show_default=True, help="Adam's L2 weight decay.")
-@click.option("--grad-clip", type=float, default=None, help="Max gradient norm (default: off for A/B/C, 1.0 for the GRU).")
+@click.option("--grad-clip", type=float, default=None,
+              help="Max gradient norm (default: off for A/B/C, 1.0 for the GRU).")
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:1 or auto.")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed of the initial weights and of every epoch's batches.")
 @click.option("--threads", type=int, default=1, show_default=True, help="torch CPU threads.")
-@click.option("--val-fraction", type=float, default=0.2, show_default=True, help="Share of each dataset's trials held out for validation.")
-@click.option("--val-trials", callback=csv_list, default=None, help="Explicit validation trials (dataset/name, comma-separated).")
-@click.option("--stride", type=int, default=2, show_default=True, help="Samples between training-window targets (A/B/C).")
-@click.option("--windows-per-epoch", type=int, default=0, show_default=True, help="Random windows drawn per epoch (0: all at --stride).")
-@click.option("--val-stride", type=int, default=10, show_default=True, help="Inference stride on validation trials (A/B/C).")
+@click.option("--val-fraction", type=float, default=0.2, show_default=True,
+              help="Share of each dataset's trials held out for validation.")
+@click.option("--val-trials", callback=csv_list, default=None,
+              help="Explicit validation trials (dataset/name, comma-separated).")
+@click.option("--stride", type=int, default=2, show_default=True,
+              help="Samples between training-window targets (A/B/C).")
+@click.option("--windows-per-epoch", type=int, default=0, show_default=True,
+              help="Random windows drawn per epoch (0: all at --stride).")
+@click.option("--val-stride", type=int, default=10, show_default=True,
+              help="Inference stride on validation trials (A/B/C).")
 @click.option("--seq-len", type=int, default=400, show_default=True, help="GRU: samples per training sequence.")
-@click.option("--tbptt", type=int, default=0, show_default=True, help="GRU: truncate backpropagation every N samples (0: off).")
-@click.option("--warmup", type=int, default=0, show_default=True, help="GRU: samples at the start of each sequence left out of the loss.")
-@click.option("--init-from-reference", is_flag=True, help="grucf: start each training sequence at its reference attitude.")
+@click.option("--tbptt", type=int, default=0, show_default=True,
+              help="GRU: truncate backpropagation every N samples (0: off).")
+@click.option("--warmup", type=int, default=0, show_default=True,
+              help="GRU: samples at the start of each sequence left out of the loss.")
+@click.option("--init-from-reference", is_flag=True,
+              help="grucf: start each training sequence at its reference attitude.")
 @click.option("--burn-in", is_flag=True, help="grucf: start each training sequence from the state the current weights "
                                                "reach over the trial before it (no gradient; once per epoch).")
-@click.option("--sequences-per-epoch", type=int, default=0, show_default=True, help="GRU: sequences per epoch (0: samples/seq-len).")
-@click.option("--synthetic", type=int, default=0, show_default=True, help="Add this many randomised synthetic training trials.")
+@click.option("--sequences-per-epoch", type=int, default=0, show_default=True,
+              help="GRU: sequences per epoch (0: samples/seq-len).")
+@click.option("--synthetic", type=int, default=0, show_default=True,
+              help="Add this many randomised synthetic training trials.")
 @click.option("--net", "net", multiple=True, metavar="KEY=VALUE", help="Network width, repeatable: --net lstm=16.")
 @click.option("--resume", is_flag=True, help="Continue from OUT/last.pt (same settings required).")
 @click.option("--lr-find", is_flag=True, help="Run the learning-rate range test (writes lr_find.png/.csv) and exit.")
-@click.option("--export", "export_to", type=click.Path(dir_okay=False), default=None, help="Copy the best checkpoint here when done.")
+@click.option("--export", "export_to", type=click.Path(dir_okay=False), default=None,
+              help="Copy the best checkpoint here when done.")
 @click.option("--reproduce", "reproduce_from", default=None, metavar="CHECKPOINT",
-              help="Re-run the training recorded in CHECKPOINT (a file, or modela/modelb/modelc/gru/grucf for the shipped "
-                   "weights) into OUT and compare; only --out, --data-root and --device apply. Exit 1 if the validation "
-                   "error differs by more than --tolerance.")
+              help="Re-run the training recorded in CHECKPOINT (a file, or modela/modelb/modelc/gru/grucf for the "
+                   "shipped weights) into OUT and compare; only --out, --data-root and --device apply. Exit 1 if the "
+                   "validation error differs by more than --tolerance.")
 @click.option("--tolerance", type=float, default=0.05, show_default=True,
               help="--reproduce: allowed relative difference of the validation error.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
 @user_errors
-def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, loss, batch_size, lr, lr_schedule, weight_decay, grad_clip,
-              device, seed, threads, val_fraction, val_trials, stride, windows_per_epoch, val_stride, seq_len,
-              tbptt, warmup, init_from_reference, burn_in, sequences_per_epoch, synthetic, net, resume, lr_find, export_to, reproduce_from, tolerance,
-              quiet) -> None:
+def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, loss, batch_size, lr, lr_schedule,
+              weight_decay, grad_clip, device, seed, threads, val_fraction, val_trials, stride, windows_per_epoch,
+              val_stride, seq_len, tbptt, warmup, init_from_reference, burn_in, sequences_per_epoch, synthetic, net,
+              resume, lr_find, export_to, reproduce_from, tolerance, quiet) -> None:
     """Train Model A, B, C, the GRU or grucf on dataset trials; the best validation epoch is OUT/best.pt.
 
     Example: imubench train --model modelb --datasets broad:train,repoimu:train --epochs 50
@@ -97,10 +113,12 @@ def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, los
         raise click.UsageError("--model and --datasets are required (or use --reproduce CHECKPOINT)")
 
     try:  # TrainConfig checks the options: what it rejects is a usage error
-        cfg = TrainConfig(model=model, datasets=datasets, out=out, data_root=data_root, trials=trials, exclude=exclude, epochs=epochs, loss=loss,
+        cfg = TrainConfig(model=model, datasets=datasets, out=out, data_root=data_root, trials=trials, exclude=exclude,
+                          epochs=epochs, loss=loss,
                           batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, weight_decay=weight_decay,
                           grad_clip=grad_clip, device=device, seed=seed, threads=threads, val_fraction=val_fraction,
-                          val_trials=val_trials, stride=stride, windows_per_epoch=windows_per_epoch, val_stride=val_stride,
+                          val_trials=val_trials, stride=stride, windows_per_epoch=windows_per_epoch,
+                          val_stride=val_stride,
                           seq_len=seq_len, tbptt=tbptt, warmup=warmup, init_from_reference=init_from_reference,
                           burn_in=burn_in,
                           sequences_per_epoch=sequences_per_epoch, synthetic=synthetic, net=_net_options(net),

@@ -43,12 +43,14 @@ def _table(title: str, rows: list[dict], metrics: tuple[str, ...], selected: str
 @click.option("--estimators", "-e", "estimator", default=None,
               help="The estimator to tune: a registered name (see `imubench estimators`); one per run.")
 @click.option("--estimator", "estimator_alias", default=None, hidden=True, help="Old spelling of --estimators.")
-@click.option("--datasets", "-d", required=True, callback=csv_list, help="Comma-separated dataset specs (NAME or NAME:SPLIT).")
+@click.option("--datasets", "-d", required=True, callback=csv_list,
+              help="Comma-separated dataset specs (NAME or NAME:SPLIT).")
 @click.option("--grid", "-g", "grid", multiple=True, required=True, metavar="PARAM=START:STOP:COUNT|V1,V2,...",
               help="Grid axis, repeatable (product of axes): beta=0.01:0.30:30, kp=0.5,1,2, tau=0.1:10:20:log.")
 @click.option("--metric", type=click.Choice(list(METRICS)), default=None,
               help="Selection metric (default: total for 9D estimators, inclination for 6D).")
-@click.option("--set", "set_", multiple=True, metavar="PARAM=VALUE", help="Parameter held fixed, repeatable (e.g. legacy_c=true).")
+@click.option("--set", "set_", multiple=True, metavar="PARAM=VALUE",
+              help="Parameter held fixed, repeatable (e.g. legacy_c=true).")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
 @CATALOG
 @click.option("--data-root", type=click.Path(file_okay=False), default=None,

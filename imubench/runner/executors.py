@@ -146,9 +146,10 @@ def _n_workers(client: Any) -> int:
 def _dask(groups: list[list[Job]], context: dict, jobs: int | None = None, scheduler: str | None = None,
           timeout: float | None = None, poll_s: float = 1.0, **_: Any) -> Iterator[Rows]:
     """Tasks on a Dask cluster. A task whose worker died (``KilledWorker``) is run again job by job,
-    one at a time once the rest is done, so only the job that kills a worker fails. With no worker connected it says so ("waiting for
-    workers (0 connected) since …") and, with ``timeout``, gives up after that long; a lost
-    scheduler raises :class:`ExecutorLost` (the rows already returned stay, the run is resumable)."""
+    one at a time once the rest is done, so only the job that kills a worker fails. With no worker
+    connected it says so ("waiting for workers (0 connected) since …") and, with ``timeout``,
+    gives up after that long; a lost scheduler raises :class:`ExecutorLost` (the rows already
+    returned stay, the run is resumable)."""
     from dask.distributed import Client, LocalCluster, wait
 
     cluster = None

@@ -200,9 +200,10 @@ def expand_estimators(estimators: list[str | EstimatorSpec],
 
 def validate_settings(estimators: list[str | EstimatorSpec],
                       params: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    """Check every parameter value of the run (``params`` keyed by label) against its estimator's ``param_spec`` (names are
-    checked by :meth:`EstimatorSpec.make`); returns ``params`` coerced (``1`` -> ``1.0`` for a float,
-    a list -> a tuple for a quaternion). One :class:`UsageError` lists every bad value."""
+    """Check every parameter value of the run (``params`` keyed by label) against its estimator's
+    ``param_spec`` (names are checked by :meth:`EstimatorSpec.make`); returns ``params`` coerced
+    (``1`` -> ``1.0`` for a float, a list -> a tuple for a quaternion). One :class:`UsageError`
+    lists every bad value."""
     out, problems = dict(params), []
     for e in estimators:
         if isinstance(e, EstimatorSpec):

@@ -42,7 +42,8 @@ except ImportError:  # not POSIX: the lock falls back to the recorded PID alone
 __all__ = ["METRICS_CSV", "METRICS_PARQUET", "MANIFEST", "JOBS", "ESTIMATES", "SWEEP_CSV", "SWEEP_JSON", "SWEEP_MD",
            "Column", "COLUMNS", "COLUMN_NAMES", "Manifest", "STATUS_OK", "STATUS_FAILED", "CellStatus",
            "CELL_STATUSES", "ManifestError", "RunLockedError", "RunLock", "LOCK", "lock_run_dir", "estimate_path",
-           "order_columns", "write_metrics", "read_metrics", "write_manifest", "read_manifest", "write_jobs", "read_run", "read_bool", "tag_list", "cell_status"]
+           "order_columns", "write_metrics", "read_metrics", "write_manifest", "read_manifest", "write_jobs",
+           "read_run", "read_bool", "tag_list", "cell_status"]
 
 METRICS_CSV = "metrics.csv"
 METRICS_PARQUET = "metrics.parquet"

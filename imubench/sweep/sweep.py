@@ -81,7 +81,8 @@ class SweepResult:
         the CI is undefined); † when the mean includes trials the estimator saw in training."""
         s = self.summary.copy()
         s["cell"] = [format_mean_ci(m, lo, hi, seen)
-                     for m, lo, hi, seen in zip(s["mean"], s["ci_low"], s["ci_high"], s["seen_in_training"], strict=True)]
+                     for m, lo, hi, seen in zip(s["mean"], s["ci_low"], s["ci_high"], s["seen_in_training"],
+                                                strict=True)]
         t = s.pivot(index="vary", columns="estimator", values="cell")
         return t.loc[self.specs, list(dict.fromkeys(s["estimator"]))]
 

@@ -108,7 +108,8 @@ class TrainingSet:
     # -- window networks ---------------------------------------------------------------
     def window_targets(self, stride: int) -> np.ndarray:
         """Global indices of the window targets: every ``stride``-th sample of each trial with a valid reference."""
-        idx = np.concatenate([np.arange(a, b, stride) for a, b in zip(self.p.offsets[:-1], self.p.offsets[1:], strict=True)])
+        idx = np.concatenate([np.arange(a, b, stride) for a, b in zip(self.p.offsets[:-1], self.p.offsets[1:],
+                                                                      strict=True)])
         return idx[self.p.valid[idx]]
 
     def window_batch(self, targets: np.ndarray, window: int) -> tuple[torch.Tensor, ...]:

@@ -104,6 +104,7 @@ def test_nonuniform_detected():
 
 def test_unknown_split_message_is_plural_in_good_english():
     from imubench.core.names import UnknownNameError
-    msg = str(UnknownNameError("split of dataset 'broad'", "tset", ["test", "train"], plural="splits of dataset 'broad'"))
+    msg = str(UnknownNameError("split of dataset 'broad'", "tset", ["test", "train"],
+                               plural="splits of dataset 'broad'"))
     assert "Valid splits of dataset 'broad': test, train" in msg and "'broad's" not in msg
     assert "Valid estimators: a" in str(UnknownNameError("estimator", "x", ["a"]))

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-import published_layouts
+import published_layouts as layouts
 
 BROAD_STEM = "07_undisturbed_fast_rotation_B"
 REPO_NAME = "TStick_Test04_Trial3"          # the calm trial of the issue (0.29 rad/s RMS)
@@ -61,7 +61,7 @@ def broad_copy(root: Path, case: str, real: Path | None = None) -> Path:
         shutil.copyfile(real / "broad" / "data_hdf5" / f"{BROAD_STEM}.hdf5", dst)
         shutil.copyfile(real / "broad" / "trials.json", root / "broad" / "trials.json")
     else:
-        dst = published_layouts.write_broad(root / "broad", BROAD_STEM, published_layouts.motion(100.0, 20.0, seed=5), 100.0, "hdf5")
+        dst = layouts.write_broad(root / "broad", BROAD_STEM, layouts.motion(100.0, 20.0, seed=5), 100.0, "hdf5")
     _h5_edit(dst, case)
     return dst
 
@@ -103,7 +103,8 @@ def repoimu_copy(root: Path, case: str, real: Path | None = None) -> Path:
         shutil.copyfile(real / "repoimu" / "TStick" / f"{REPO_NAME}.csv", dst)
         dst.chmod(0o644)
     else:
-        dst = published_layouts.write_repoimu_tstick(root / "repoimu", REPO_NAME, published_layouts.motion(100.0, 20.0, seed=7, rate_deg=15.0),
-                                     published_layouts.rotation((1, 0, 0), 2.0))
+        dst = layouts.write_repoimu_tstick(root / "repoimu", REPO_NAME, layouts.motion(100.0, 20.0, seed=7,
+                                                                                       rate_deg=15.0),
+                                     layouts.rotation((1, 0, 0), 2.0))
     _csv_edit(dst, case)
     return dst

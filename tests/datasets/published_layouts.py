@@ -244,7 +244,8 @@ def write_ronin(root: Path, group: str, name: str, m: Motion, start_frame: int =
     with h5py.File(d / "data.hdf5", "w") as f:
         s = f.create_group("synced")
         s["time"] = t0 + m.t
-        s["gyro"] = gyro_uncalib - 0.9 * np.asarray(cal["imu_init_gyro_bias"])   # Android's own (drifting) bias estimate
+        # Android's own (drifting) bias estimate
+        s["gyro"] = gyro_uncalib - 0.9 * np.asarray(cal["imu_init_gyro_bias"])
         s["gyro_uncalib"] = gyro_uncalib
         s["acce"] = acce
         s["magnet"] = m.mag

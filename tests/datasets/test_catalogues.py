@@ -153,8 +153,9 @@ def test_missing_catalogue_files_are_usage_errors(tmp_path, monkeypatch):
 
 def test_an_entry_may_use_any_adapter_under_its_own_name(tmp_path):
     """A second copy of BROAD, elsewhere, under another name (options and splits of its own)."""
-    import published_layouts
-    published_layouts.write_broad(tmp_path / "copy", "02_undisturbed_slow_rotation_B", published_layouts.motion(100.0, 3.0, seed=3), 100.0, "mat")
+    import published_layouts as layouts
+    layouts.write_broad(tmp_path / "copy", "02_undisturbed_slow_rotation_B", layouts.motion(100.0, 3.0, seed=3), 100.0,
+                        "mat")
     (tmp_path / "c.toml").write_text('[datasets.mybroad]\nadapter = "broad"\npath = "copy"\n'
                                      '[datasets.mybroad.options]\nformat = "mat"\n[datasets.mybroad.splits]\n'
                                      'test = [2]\n[datasets.odd]\nadapter = "nosuch"\n')
@@ -292,9 +293,9 @@ def test_fetch_follows_a_user_entry_of_its_own_name_and_folder(tmp_path):
     import threading
     from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 
-    import published_layouts
+    import published_layouts as layouts
     src = tmp_path / "src"
-    published_layouts.write_broad(src, "02_undisturbed_slow_rotation_B", published_layouts.motion(100.0, 3.0, seed=3), 100.0, "mat")
+    layouts.write_broad(src, "02_undisturbed_slow_rotation_B", layouts.motion(100.0, 3.0, seed=3), 100.0, "mat")
     shutil.make_archive(str(tmp_path / "served" / "mirror"), "zip", src)
     handler = functools.partial(SimpleHTTPRequestHandler, directory=str(tmp_path / "served"))
     handler.log_message = lambda *a: None

@@ -149,7 +149,8 @@ def test_checks_are_a_plain_function_over_a_trial(synthetic_trials):
     annotated = consistency.annotate(cases["gyro_rate_direction"])
     assert annotated.meta["data_checks"]["findings"][0]["check"] == "gyro_rate_direction"
     assert "gyro_rate_direction" in consistency.blocking_reason(annotated, uses_mag=False)
-    assert consistency.blocking_reason(consistency.annotate(tr), uses_mag=True) is None and consistency.data_warnings(tr) == ""
+    assert consistency.blocking_reason(consistency.annotate(tr),
+                                       uses_mag=True) is None and consistency.data_warnings(tr) == ""
 
 
 # -- real data: no false alarm, and the margins ----------------------------------------------------------------

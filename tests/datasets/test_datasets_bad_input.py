@@ -4,7 +4,7 @@ import json
 
 import h5py
 import numpy as np
-import published_layouts
+import published_layouts as layouts
 import pytest
 from click.testing import CliRunner
 
@@ -18,11 +18,11 @@ STEM = "07_undisturbed_fast_rotation_B"
 
 @pytest.fixture(scope="module")
 def m():
-    return published_layouts.motion(100.0, 8.0, seed=11)
+    return layouts.motion(100.0, 8.0, seed=11)
 
 
 def broad_h5(tmp_path, m, **changes):
-    path = published_layouts.write_broad(tmp_path / "broad", STEM, m, 100.0, "hdf5")
+    path = layouts.write_broad(tmp_path / "broad", STEM, m, 100.0, "hdf5")
     if changes:
         with h5py.File(path, "r+") as f:
             for k, v in changes.items():
@@ -76,7 +76,7 @@ def test_hdf5_nan_sensor_sample_and_non_unit_quaternion(tmp_path, m):
 
 
 def test_corrupted_truncated_and_empty_mat(tmp_path, m):
-    path = published_layouts.write_broad(tmp_path / "broad", STEM, m, 100.0, "mat")
+    path = layouts.write_broad(tmp_path / "broad", STEM, m, 100.0, "mat")
     data = path.read_bytes()
     path.write_bytes(data[: len(data) // 3])
     with pytest.raises(DatasetFormatError,
@@ -92,7 +92,7 @@ def test_corrupted_truncated_and_empty_mat(tmp_path, m):
 
 def test_mat_missing_variable(tmp_path, m):
     import scipy.io
-    path = published_layouts.write_broad(tmp_path / "broad", STEM, m, 100.0, "mat")
+    path = layouts.write_broad(tmp_path / "broad", STEM, m, 100.0, "mat")
     mat = scipy.io.loadmat(path)
     scipy.io.savemat(path, {k: v for k, v in mat.items() if not k.startswith("__") and k != "sampling_rate"})
     with pytest.raises(DatasetFormatError, match=r"field 'sampling_rate': variable missing"):
@@ -115,7 +115,7 @@ def test_wrong_data_root_and_unknown_trial(tmp_path, m):
     with pytest.raises(UnknownNameError, match=r"unknown broad trial '07_undisturbed_fast_rotation'.*Did you mean"):
         get_dataset("broad", tmp_path).load_trial("07_undisturbed_fast_rotation")
     (tmp_path / "euroc" / "V1_01_easy" / "mav0" / "imu0").mkdir(parents=True)
-    published_layouts.write_imu0(tmp_path / "euroc" / "V1_01_easy", m)
+    layouts.write_imu0(tmp_path / "euroc" / "V1_01_easy", m)
     with pytest.raises(DataNotFoundError, match=r"euroc ground truth: file not found: .*state_groundtruth_estimate0"):
         get_dataset("euroc", tmp_path).load_trial("V1_01_easy")
 
@@ -138,7 +138,7 @@ def test_bad_options_and_splits_are_reported(tmp_path, monkeypatch):
 
 # -- CSV: RepoIMU ------------------------------------------------------------------------------------------------
 def repo_file(tmp_path, m, name="TStick_Test09_Trial2"):
-    return published_layouts.write_repoimu_tstick(tmp_path / "repoimu", name, m, published_layouts.rotation((1, 0, 0), 2.0))
+    return layouts.write_repoimu_tstick(tmp_path / "repoimu", name, m, layouts.rotation((1, 0, 0), 2.0))
 
 
 def load_repo(tmp_path, name="TStick_Test09_Trial2"):
@@ -225,19 +225,19 @@ def test_csv_zero_quaternion_rows_are_missing_not_identity(tmp_path, m):
 # -- CSV: EuRoC / OxIOD --------------------------------------------------------------------------------------------
 def test_euroc_header_column_missing_and_non_integer_timestamp(tmp_path, m):
     seq = tmp_path / "euroc" / "V2_01_easy"
-    path = published_layouts.write_imu0(seq, m)
-    published_layouts.write_euroc_gt(seq, m)
+    path = layouts.write_imu0(seq, m)
+    layouts.write_euroc_gt(seq, m)
     edit_line(path, 1, lambda s: s.replace("w_RS_S_y", "w_RS_S_v"))
     with pytest.raises(DatasetFormatError, match=r"imu0/data.csv: field 'w_RS_S_y': column missing from the header"):
         get_dataset("euroc", tmp_path).load_trial("V2_01_easy")
-    path = published_layouts.write_imu0(seq, m)
+    path = layouts.write_imu0(seq, m)
     edit_line(path, 5, lambda s: s.replace(s.split(",")[0], "1.403636579e18", 1))
     with pytest.raises(DatasetFormatError, match=r"field 'timestamp': not an integer: '1.403636579e18' on line 5"):
         get_dataset("euroc", tmp_path).load_trial("V2_01_easy")
 
 
 def test_oxiod_row_count_mismatch(tmp_path, m):
-    imu, vi = published_layouts.write_oxiod(tmp_path / "oxiod", "handheld", "data1", 1, m, published_layouts.rotation((0, 0, 1), 90))
+    imu, vi = layouts.write_oxiod(tmp_path / "oxiod", "handheld", "data1", 1, m, layouts.rotation((0, 0, 1), 90))
     vi.write_text("".join(vi.read_text().splitlines(keepends=True)[:-10]))
     with pytest.raises(DatasetFormatError, match=r"vi1.csv: field 'rows': .* syn/ files must pair row by row"):
         get_dataset("oxiod", tmp_path).load_trial("handheld_data1_imu1")
@@ -245,12 +245,12 @@ def test_oxiod_row_count_mismatch(tmp_path, m):
 
 def test_ronin_missing_key_and_bad_info(tmp_path, m):
     # pose/ekf_ori is optional (the dataset's README); the reference the authors test with is not
-    path = published_layouts.write_ronin(tmp_path / "ronin", "train_dataset_1", "a001_1", m)
+    path = layouts.write_ronin(tmp_path / "ronin", "train_dataset_1", "a001_1", m)
     with h5py.File(path, "r+") as f:
         del f["synced/game_rv"]
     with pytest.raises(DatasetFormatError, match=r"data.hdf5: field 'synced/game_rv': key missing"):
         get_dataset("ronin", tmp_path).load_trial("a001_1")
-    published_layouts.write_ronin(tmp_path / "ronin", "train_dataset_1", "a001_1", m)
+    layouts.write_ronin(tmp_path / "ronin", "train_dataset_1", "a001_1", m)
     info = json.loads((path.parent / "info.json").read_text())
     (path.parent / "info.json").write_text(json.dumps({**info, "start_frame": 10**7}))
     with pytest.raises(DatasetFormatError, match=r"info.json: field 'start_frame'"):

@@ -1,5 +1,5 @@
 """`imubench datasets list` and `info` on fixture data roots."""
-import published_layouts
+import published_layouts as layouts
 from click.testing import CliRunner
 
 from imubench.cli import main
@@ -8,10 +8,10 @@ WIDE = {"COLUMNS": "250"}
 
 
 def fixture_root(tmp_path):
-    m = published_layouts.motion(100.0, 8.0, seed=21)
-    published_layouts.write_repoimu_tstick(tmp_path / "repoimu", "TStick_Test08_Trial3", m, published_layouts.rotation((1, 0, 0), 2.0))
-    published_layouts.write_repoimu_tstick(tmp_path / "repoimu", "TStick_Test03_Trial2", m, published_layouts.rotation((1, 0, 0), 2.0))
-    published_layouts.write_broad(tmp_path / "broad", "33_disturbed_attached_magnet_2cm", m, 100.0, "mat")
+    m = layouts.motion(100.0, 8.0, seed=21)
+    layouts.write_repoimu_tstick(tmp_path / "repoimu", "TStick_Test08_Trial3", m, layouts.rotation((1, 0, 0), 2.0))
+    layouts.write_repoimu_tstick(tmp_path / "repoimu", "TStick_Test03_Trial2", m, layouts.rotation((1, 0, 0), 2.0))
+    layouts.write_broad(tmp_path / "broad", "33_disturbed_attached_magnet_2cm", m, 100.0, "mat")
     return tmp_path
 
 

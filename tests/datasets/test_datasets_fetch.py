@@ -9,7 +9,7 @@ import zipfile
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
-import published_layouts
+import published_layouts as layouts
 import pytest
 from click.testing import CliRunner
 
@@ -98,7 +98,8 @@ def sha(data: bytes) -> str:
 def repoimu_zip(tmp_path) -> bytes:
     """A GitHub-style archive (top folder RepoIMU-<commit>/) of a RepoIMU fixture."""
     src = tmp_path / "src"
-    published_layouts.write_repoimu_tstick(src, "TStick_Test09_Trial2", published_layouts.motion(100.0, 8.0, seed=2), published_layouts.rotation((1, 0, 0), 2.0))
+    layouts.write_repoimu_tstick(src, "TStick_Test09_Trial2", layouts.motion(100.0, 8.0, seed=2),
+                                 layouts.rotation((1, 0, 0), 2.0))
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("RepoIMU-e810189/", "")
@@ -275,7 +276,7 @@ def sassari_zip(tmp_path, stems=("fast_v4", "medium_v4", "slow_v4")) -> tuple[by
     top level next to LICENSE.txt, README.md and the set-up picture) and the files' blob ids."""
     src = tmp_path / "sassari-src"
     for i, stem in enumerate(stems):
-        published_layouts.write_sassari(src, stem, published_layouts.motion(100.0, 8.0, seed=30 + i))
+        layouts.write_sassari(src, stem, layouts.motion(100.0, 8.0, seed=30 + i))
     top = f"mimu_optical_dataset_caruso_sassari-{SASSARI_COMMIT}/"
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
@@ -320,7 +321,8 @@ def test_sassari_catalogue_entry_is_the_authors_release():
     assert e["downloads"][0]["strip"] == 1 and e["git_blobs"] == SASSARI_BLOBS
     assert e["licence"].startswith("MIT") and "LICENSE.txt" in e["licence"]
     assert "Heuristic Approach for Suboptimal Parameters Tuning" in e["citation"]
-    assert "IEEE Sensors Journal 21(3):3408-3419, 2021" in e["citation"] and "doi:10.1109/JSEN.2020.3024806" in e["citation"]
+    assert "IEEE Sensors Journal 21(3):3408-3419, 2021" in e["citation"]
+    assert "doi:10.1109/JSEN.2020.3024806" in e["citation"]
     assert "v5" in e["source"] and SASSARI_COMMIT in e["source"] and "_v4.mat" in e["source"] + e["layout"]
     assert "manual" not in e
 

@@ -4,7 +4,7 @@ the recovered trial must match the synthetic truth (time, units, frames, quatern
 import json
 
 import numpy as np
-import published_layouts
+import published_layouts as layouts
 import pytest
 
 from imubench.core import quat as Q
@@ -21,20 +21,20 @@ def angle_deg(a, b):
 
 @pytest.fixture(scope="module")
 def m100():
-    return published_layouts.motion(100.0, 25.0, seed=3)
+    return layouts.motion(100.0, 25.0, seed=3)
 
 
 # -- alignment maths ------------------------------------------------------------------------------------
 def test_kabsch_recovers_a_known_rotation():
     rng = np.random.default_rng(0)
-    R = Q.to_matrix(published_layouts.rotation((1, 2, 3), 37.0))
+    R = Q.to_matrix(layouts.rotation((1, 2, 3), 37.0))
     a = rng.normal(size=(50, 3))
     assert np.allclose(kabsch(a, a @ R.T), R, atol=1e-12)
 
 
 def test_body_alignment_from_rates_and_refusal_for_one_axis_motion(m100):
-    b = published_layouts.rotation((0.3, -1, 0.2), 12.0)
-    seen = published_layouts.in_body(m100, b)             # sensor rotated by b relative to the reference body
+    b = layouts.rotation((0.3, -1, 0.2), 12.0)
+    seen = layouts.in_body(m100, b)             # sensor rotated by b relative to the reference body
     qb, rec = estimate_body_alignment(seen.t, seen.gyr, m100.q)
     assert angle_deg(qb[None], b[None])[0] < 0.05 and abs(rec["angle_deg"] - 12.0) < 0.05
     one_axis = np.zeros_like(m100.gyr)
@@ -47,8 +47,8 @@ def test_body_alignment_from_rates_and_refusal_for_one_axis_motion(m100):
 # -- BROAD --------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("fmt", ["hdf5", "mat", "mat73"])
 def test_broad_fixture_all_formats(tmp_path, fmt):
-    m = published_layouts.motion(285.714, 12.0, seed=5)
-    published_layouts.write_broad(tmp_path / "broad", "07_undisturbed_fast_rotation_B", m, 285.714, fmt)
+    m = layouts.motion(285.714, 12.0, seed=5)
+    layouts.write_broad(tmp_path / "broad", "07_undisturbed_fast_rotation_B", m, 285.714, fmt)
     tr = get_dataset("broad", tmp_path).load_trial("07_undisturbed_fast_rotation_B")
     assert tr.fs == pytest.approx(285.714) and tr.ref_frame == "ENU" and tr.heading_valid
     assert np.allclose(tr.gyr, m.gyr) and np.allclose(tr.acc, m.acc) and np.allclose(tr.mag, m.mag)
@@ -60,8 +60,8 @@ def test_broad_fixture_all_formats(tmp_path, fmt):
 
 # -- RepoIMU --------------------------------------------------------------------------------------------------
 def test_repoimu_tstick_fixture_recovers_truth_up_to_heading(tmp_path, m100):
-    b = published_layouts.rotation((1, 0.1, -0.2), 2.7)                   # IMU -> marker, like the real rig
-    published_layouts.write_repoimu_tstick(tmp_path / "repoimu", "TStick_Test08_Trial1", m100, b)
+    b = layouts.rotation((1, 0.1, -0.2), 2.7)                   # IMU -> marker, like the real rig
+    layouts.write_repoimu_tstick(tmp_path / "repoimu", "TStick_Test08_Trial1", m100, b)
     ds = get_dataset("repoimu", tmp_path)
     tr = ds.load_trial("TStick_Test08_Trial1")
     assert tr.fs == 100.0 and np.allclose(tr.t, m100.t + 0.01) and tr.ref_frame == "z-up, arbitrary heading"
@@ -79,11 +79,11 @@ def test_repoimu_tstick_fixture_recovers_truth_up_to_heading(tmp_path, m100):
 
 
 def test_repoimu_static_and_pendulum_fixtures(tmp_path, m100):
-    published_layouts.write_repoimu_tstick(tmp_path / "repoimu", "TStick_Test01_Static", m100, Q.identity(), static=True)
-    m = published_layouts.motion(150.0, 12.0, seed=4)
+    layouts.write_repoimu_tstick(tmp_path / "repoimu", "TStick_Test01_Static", m100, Q.identity(), static=True)
+    m = layouts.motion(150.0, 12.0, seed=4)
     rng = np.random.default_rng(4)                          # sensor noise: every IMU refresh is new data
     m.gyr, m.acc = m.gyr + rng.normal(0, 1e-3, m.gyr.shape), m.acc + rng.normal(0, 1e-2, m.acc.shape)
-    path, unique = published_layouts.write_repoimu_pendulum(tmp_path / "repoimu", "Pendulum_Test03_Trial1_Segment_1", m, hold=3)
+    path, unique = layouts.write_repoimu_pendulum(tmp_path / "repoimu", "Pendulum_Test03_Trial1_Segment_1", m, hold=3)
     ds = get_dataset("repoimu", tmp_path)
     assert ds.trial_names() == ["Pendulum_Test03_Trial1_Segment_1"]
     ds = ds.with_options(include_static=True)
@@ -102,9 +102,9 @@ def test_repoimu_static_and_pendulum_fixtures(tmp_path, m100):
 
 # -- Sassari --------------------------------------------------------------------------------------------------
 def test_sassari_fixture_aligns_every_unit(tmp_path, m100):
-    _, units = published_layouts.write_sassari(tmp_path / "sassari", "medium_v4", m100)
+    _, units = layouts.write_sassari(tmp_path / "sassari", "medium_v4", m100)
     ds = get_dataset("sassari", tmp_path)
-    assert ds.trial_names() == [f"medium_v4_{u}" for u in published_layouts.SASSARI_UNITS]
+    assert ds.trial_names() == [f"medium_v4_{u}" for u in layouts.SASSARI_UNITS]
     for u, truth in units.items():
         tr = ds.load_trial(f"medium_v4_{u}")
         assert tr.fs == 100.0 and np.allclose(tr.t, m100.t)
@@ -116,7 +116,7 @@ def test_sassari_fixture_aligns_every_unit(tmp_path, m100):
 
 
 def test_sassari_rotation_windows_as_segments(tmp_path, m100):
-    _, units = published_layouts.write_sassari(tmp_path / "sassari", "slow_v4", m100)
+    _, units = layouts.write_sassari(tmp_path / "sassari", "slow_v4", m100)
     n = m100.n
     full = get_dataset("sassari", tmp_path).load_trial("slow_v4_XS1")
     seg = full.meta["segments"]
@@ -139,7 +139,7 @@ def test_sassari_rotation_windows_as_segments(tmp_path, m100):
 
 def test_sassari_window_that_is_not_sample_indices_is_an_error_naming_it(tmp_path, m100):
     import scipy.io
-    path, _ = published_layouts.write_sassari(tmp_path / "sassari", "fast_v4", m100)
+    path, _ = layouts.write_sassari(tmp_path / "sassari", "fast_v4", m100)
     mat = scipy.io.loadmat(path)
     mat["indy"] = np.array([[0.5, 12.25]])                             # seconds, not indices
     scipy.io.savemat(path, {k: v for k, v in mat.items() if not k.startswith("__")})
@@ -151,9 +151,9 @@ def test_sassari_window_that_is_not_sample_indices_is_an_error_naming_it(tmp_pat
 
 # -- OxIOD ------------------------------------------------------------------------------------------------------
 def test_oxiod_fixture_units_quaternion_order_and_alignment(tmp_path, m100):
-    b = published_layouts.rotation((0.05, 0.02, 1.0), 178.0)                      # Vicon object ~180° from the phone
-    published_layouts.write_oxiod(tmp_path / "oxiod", "slow walking", "data2", 3, m100, b)
-    published_layouts.write_oxiod(tmp_path / "oxiod", "large scale", "floor1", 1, m100, b)          # not indexed
+    b = layouts.rotation((0.05, 0.02, 1.0), 178.0)                      # Vicon object ~180° from the phone
+    layouts.write_oxiod(tmp_path / "oxiod", "slow walking", "data2", 3, m100, b)
+    layouts.write_oxiod(tmp_path / "oxiod", "large scale", "floor1", 1, m100, b)          # not indexed
     ds = get_dataset("oxiod", tmp_path)
     assert ds.trial_names() == ["slow_walking_data2_imu3"]
     tr = ds.load_trial("slow_walking_data2_imu3")
@@ -166,10 +166,10 @@ def test_oxiod_fixture_units_quaternion_order_and_alignment(tmp_path, m100):
 
 
 def test_oxiod_fixture_vicon_jumps_are_masked_and_the_pairing_lag_is_found(tmp_path, m100):
-    b = published_layouts.rotation((0.02, 0.03, 1.0), -172.0)
-    glitches = {800: (1, published_layouts.rotation((1, 0, 0), 179.0)), 1200: (4, published_layouts.rotation((0, 1, 0), 40.0)),
-                1800: (1, published_layouts.rotation((0, 0, 1), 8.0))}
-    published_layouts.write_oxiod(tmp_path / "oxiod", "handheld", "data1", 2, m100, b, glitches=glitches, lag=3)
+    b = layouts.rotation((0.02, 0.03, 1.0), -172.0)
+    glitches = {800: (1, layouts.rotation((1, 0, 0), 179.0)), 1200: (4, layouts.rotation((0, 1, 0), 40.0)),
+                1800: (1, layouts.rotation((0, 0, 1), 8.0))}
+    layouts.write_oxiod(tmp_path / "oxiod", "handheld", "data1", 2, m100, b, glitches=glitches, lag=3)
     ds = get_dataset("oxiod", tmp_path)
     tr = ds.load_trial("handheld_data1_imu2")
     out = tr.meta["reference"]["outliers"]
@@ -190,9 +190,9 @@ def test_oxiod_fixture_vicon_jumps_are_masked_and_the_pairing_lag_is_found(tmp_p
 
 # -- RIDI --------------------------------------------------------------------------------------------------------
 def test_ridi_fixture_time_in_ns_and_tango_reference(tmp_path):
-    m = published_layouts.motion(200.0, 15.0, seed=6)
-    published_layouts.write_ridi(tmp_path / "ridi", "hang_leg2", m)
-    published_layouts.write_ridi(tmp_path / "ridi", "dan_body1", m, magnet=False)
+    m = layouts.motion(200.0, 15.0, seed=6)
+    layouts.write_ridi(tmp_path / "ridi", "hang_leg2", m)
+    layouts.write_ridi(tmp_path / "ridi", "dan_body1", m, magnet=False)
     ds = get_dataset("ridi", tmp_path)
     assert ds.trial_names() == ["dan_body1", "hang_leg2"]
     tr = ds.load_trial("hang_leg2")
@@ -205,9 +205,9 @@ def test_ridi_fixture_time_in_ns_and_tango_reference(tmp_path):
 
 # -- RoNIN ---------------------------------------------------------------------------------------------------------
 def test_ronin_fixture_marks_reference_as_not_independent(tmp_path):
-    m = published_layouts.motion(200.0, 10.0, seed=7)
-    published_layouts.write_ronin(tmp_path / "ronin", "unseen_subjects_test_set", "a043_2", m, start_frame=150)
-    published_layouts.write_ronin(tmp_path / "ronin", "train_dataset_1", "a000_1", m)
+    m = layouts.motion(200.0, 10.0, seed=7)
+    layouts.write_ronin(tmp_path / "ronin", "unseen_subjects_test_set", "a043_2", m, start_frame=150)
+    layouts.write_ronin(tmp_path / "ronin", "train_dataset_1", "a000_1", m)
     ds = get_dataset("ronin", tmp_path)
     assert ds.trial_names() == ["a000_1", "a043_2"]
     tr = ds.load_trial("a043_2")
@@ -220,8 +220,8 @@ def test_ronin_fixture_marks_reference_as_not_independent(tmp_path):
 def test_ronin_calibrated_as_the_authors_loader(tmp_path):
     """gyro_uncalib − imu_init_gyro_bias, imu_acce_scale·(acce − imu_acce_bias), game_rv rotated
     into the Tango frame through tango_ori[0] and start_calibration."""
-    m = published_layouts.motion(200.0, 10.0, seed=7)
-    published_layouts.write_ronin(tmp_path / "ronin", "seen_subjects_test_set", "a001_3", m)
+    m = layouts.motion(200.0, 10.0, seed=7)
+    layouts.write_ronin(tmp_path / "ronin", "seen_subjects_test_set", "a001_3", m)
     ds = get_dataset("ronin", tmp_path)
     tr = ds.load_trial("a001_3")
     assert np.allclose(tr.gyr, m.gyr, atol=1e-12) and np.allclose(tr.acc, m.acc, atol=1e-12)
@@ -229,7 +229,7 @@ def test_ronin_calibrated_as_the_authors_loader(tmp_path):
     ref = tr.meta["reference"]
     assert ref["source"].startswith("synced/game_rv") and ref["frame_rotation_tilt_deg"] < 1e-6
     assert ref["ori_errors"] == {"grv_ori_error": 4.5, "ekf_ori_error": 2.1, "gyro_integration_error": 12.3}
-    assert tr.meta["calibration"]["imu_acce_scale"] == published_layouts.RONIN_CALIBRATION["imu_acce_scale"]
+    assert tr.meta["calibration"]["imu_acce_scale"] == layouts.RONIN_CALIBRATION["imu_acce_scale"]
     assert ref["consistency"]["rate_rms_rad_s"] < 0.02 and ref["consistency"]["gravity_deg_median"] < 0.01
     ekf = ds.with_options(reference="ekf_ori").load_trial("a001_3")
     assert ekf.meta["reference"]["source"].startswith("pose/ekf_ori")
@@ -240,18 +240,20 @@ def test_ronin_calibrated_as_the_authors_loader(tmp_path):
 
 
 def test_ronin_sequence_without_ekf_ori_loads_and_missing_calibration_is_named(tmp_path):
-    m = published_layouts.motion(200.0, 6.0, seed=9)
-    published_layouts.write_ronin(tmp_path / "ronin", "train_dataset_2", "a012_1", m, ekf=False)
+    m = layouts.motion(200.0, 6.0, seed=9)
+    layouts.write_ronin(tmp_path / "ronin", "train_dataset_2", "a012_1", m, ekf=False)
     ds = get_dataset("ronin", tmp_path)
     tr = ds.load_trial("a012_1")
-    assert np.nanmax(angle_deg(tr.quat_ref, m.q)) < 1e-5 and tr.meta["reference"]["ori_errors"]["ekf_ori_error"] == 400.0
+    assert np.nanmax(angle_deg(tr.quat_ref,
+                               m.q)) < 1e-5 and tr.meta["reference"]["ori_errors"]["ekf_ori_error"] == 400.0
     with pytest.raises(ValueError, match=r"a012_1/data\.hdf5: field 'pose/ekf_ori': key missing"):
         ds.with_options(reference="ekf_ori").load_trial("a012_1")
     info = tmp_path / "ronin" / "train_dataset_2" / "a012_1" / "info.json"
     data = json.loads(info.read_text())
     del data["imu_acce_scale"]
     info.write_text(json.dumps(data))
-    with pytest.raises(ValueError, match=r"info\.json: field 'imu_acce_scale': missing \(the authors' loader calibrates"):
+    with pytest.raises(ValueError,
+                       match=r"info\.json: field 'imu_acce_scale': missing \(the authors' loader calibrates"):
         ds.load_trial("a012_1")
     info.unlink()
     with pytest.raises(FileNotFoundError, match=r"info\.json \(it holds the calibration\): file not found"):
@@ -260,11 +262,11 @@ def test_ronin_sequence_without_ekf_ori_loads_and_missing_calibration_is_named(t
 
 # -- EuRoC and TUM-VI -----------------------------------------------------------------------------------------------
 def test_euroc_fixture_resamples_ground_truth_onto_imu_time(tmp_path):
-    m = published_layouts.motion(400.0, 12.0, seed=8)
+    m = layouts.motion(400.0, 12.0, seed=8)
     imu, gt = m.take(slice(0, None, 2)), m.take(slice(401, None, 2))   # GT: offset 2.5 ms, starts 1 s late
     seq = tmp_path / "euroc" / "V1_02_medium"
-    published_layouts.write_imu0(seq, imu)
-    published_layouts.write_euroc_gt(seq, gt)
+    layouts.write_imu0(seq, imu)
+    layouts.write_euroc_gt(seq, gt)
     (tmp_path / "euroc" / "MH_01_easy").mkdir()                         # not a Vicon-room sequence
     ds = get_dataset("euroc", tmp_path)
     assert ds.trial_names() == ["V1_02_medium"]
@@ -278,13 +280,13 @@ def test_euroc_fixture_resamples_ground_truth_onto_imu_time(tmp_path):
 
 
 def test_euroc_fixture_ground_truth_biases_recorded_and_optionally_subtracted(tmp_path):
-    m = published_layouts.motion(200.0, 12.0, seed=8)
+    m = layouts.motion(200.0, 12.0, seed=8)
     b_w = np.array([-0.002, 0.021, 0.077]) + 0.004 * np.sin(0.3 * m.t)[:, None]     # rad/s, drifting (ADIS-like)
     b_a = np.array([-0.013, 0.103, 0.093])                                          # m/s²
     seq = tmp_path / "euroc" / "V2_01_easy"
-    published_layouts.write_imu0(seq, published_layouts.Motion(m.t, m.q, m.gyr + b_w, m.acc + b_a, m.mag))
+    layouts.write_imu0(seq, layouts.Motion(m.t, m.q, m.gyr + b_w, m.acc + b_a, m.mag))
     gt = slice(200, None)                                                           # GT starts 1 s late
-    published_layouts.write_euroc_gt(seq, m.take(gt), b_w=b_w[gt], b_a=b_a)
+    layouts.write_euroc_gt(seq, m.take(gt), b_w=b_w[gt], b_a=b_a)
     ds = get_dataset("euroc", tmp_path)
     raw = ds.load_trial("V2_01_easy")
     assert np.allclose(raw.gyr, m.gyr + b_w) and raw.meta["bias_subtracted"] is False
@@ -294,7 +296,8 @@ def test_euroc_fixture_ground_truth_biases_recorded_and_optionally_subtracted(tm
     # the diagnostic sees through the bias: raw, it looks like a misalignment
     c_raw, c = raw.meta["reference"]["consistency_raw"], raw.meta["reference"]["consistency"]
     assert c_raw["misalignment_deg"] > 0.1 > 0.001 > c["misalignment_deg"]
-    assert c_raw["rate_rms_rad_s"] > 0.07 > 0.02 > c["rate_rms_rad_s"] and c["gravity_deg_median"] < 0.01 < 0.3 < c_raw["gravity_deg_median"]
+    assert c_raw["rate_rms_rad_s"] > 0.07 > 0.02 > c["rate_rms_rad_s"]
+    assert c["gravity_deg_median"] < 0.01 < 0.3 < c_raw["gravity_deg_median"]
     sub = ds.with_options(subtract_bias=True).load_trial("V2_01_easy")
     assert sub.meta["bias_subtracted"] is True
     assert np.allclose(sub.gyr[200:], m.gyr[200:], atol=1e-9) and np.allclose(sub.acc, m.acc, atol=1e-9)
@@ -303,13 +306,13 @@ def test_euroc_fixture_ground_truth_biases_recorded_and_optionally_subtracted(tm
 
 
 def test_tumvi_fixture_mocap_gap_becomes_nan(tmp_path):
-    m = published_layouts.motion(600.0, 12.0, seed=9)
+    m = layouts.motion(600.0, 12.0, seed=9)
     imu, mocap = m.take(slice(0, None, 3)), m.take(slice(0, None, 5))  # 200 Hz IMU, 120 Hz mocap
     keep = ~((mocap.t > 6.0) & (mocap.t < 6.5))                        # occlusion: 0.5 s of mocap missing
     for variant in ("dataset-room3_512_16", "dataset-room3_1024_16"):
         seq = tmp_path / "tumvi" / variant
-        published_layouts.write_imu0(seq, imu)
-        published_layouts.write_tumvi_mocap(seq, mocap.take(keep))
+        layouts.write_imu0(seq, imu)
+        layouts.write_tumvi_mocap(seq, mocap.take(keep))
     ds = get_dataset("tumvi", tmp_path)
     assert ds.trial_names() == ["room3"] and ds.load_trial("room3").meta["folder"] == "dataset-room3_512_16"
     tr = ds.load_trial("room3")
@@ -339,22 +342,22 @@ def test_every_catalogued_dataset_has_train_and_test_splits():
 def test_trial_numbers_follow_the_papers_loader_order_not_the_names(tmp_path):
     """RoNIN numbers by ``set/sequence`` path, RIDI by folder name, OxIOD by relative path;
     unknown trials and datasets without a loader order (EuRoC) get None."""
-    m = published_layouts.motion(200.0, 3.0, seed=7)
-    published_layouts.write_ronin(tmp_path / "ronin", "unseen_subjects_test_set", "a000_1", m)
-    published_layouts.write_ronin(tmp_path / "ronin", "train_dataset_1", "a043_2", m)
+    m = layouts.motion(200.0, 3.0, seed=7)
+    layouts.write_ronin(tmp_path / "ronin", "unseen_subjects_test_set", "a000_1", m)
+    layouts.write_ronin(tmp_path / "ronin", "train_dataset_1", "a043_2", m)
     ronin = get_dataset("ronin", tmp_path)
     assert [ronin.trial_number(n) for n in ("a043_2", "a000_1", "a999_9")] == [1, 2, None]
     assert ronin.trial_names() == ["a043_2", "a000_1"]
-    published_layouts.write_ridi(tmp_path / "ridi", "hang_leg2", m)
-    published_layouts.write_ridi(tmp_path / "ridi", "dan_body1", m)
+    layouts.write_ridi(tmp_path / "ridi", "hang_leg2", m)
+    layouts.write_ridi(tmp_path / "ridi", "dan_body1", m)
     ridi = get_dataset("ridi", tmp_path)
     assert [ridi.trial_number(n) for n in ("dan_body1", "hang_leg2", "x")] == [1, 2, None]
-    b = published_layouts.rotation((0, 0, 1), 0.0)
-    published_layouts.write_oxiod(tmp_path / "oxiod", "slow walking", "data2", 3, m, b)
-    published_layouts.write_oxiod(tmp_path / "oxiod", "handheld", "data1", 1, m, b)
+    b = layouts.rotation((0, 0, 1), 0.0)
+    layouts.write_oxiod(tmp_path / "oxiod", "slow walking", "data2", 3, m, b)
+    layouts.write_oxiod(tmp_path / "oxiod", "handheld", "data1", 1, m, b)
     oxiod = get_dataset("oxiod", tmp_path)
     assert [oxiod.trial_number(n) for n in ("handheld_data1_imu1", "slow_walking_data2_imu3")] == [1, 2]
-    published_layouts.write_imu0(tmp_path / "euroc" / "V1_02_medium", m)
+    layouts.write_imu0(tmp_path / "euroc" / "V1_02_medium", m)
     assert get_dataset("euroc", tmp_path).trial_number("V1_02_medium") is None
 
 
@@ -364,7 +367,7 @@ def test_catalog_fingerprint_leaves_the_shared_readers_and_cleanups_to_the_code_
     import inspect
 
     from imubench.datasets import align, cleanup, readers
-    published_layouts.write_ridi(tmp_path / "ridi", "hang_leg2", published_layouts.motion(200.0, 3.0, seed=6))
+    layouts.write_ridi(tmp_path / "ridi", "hang_leg2", layouts.motion(200.0, 3.0, seed=6))
     ds = get_dataset("ridi", tmp_path)
     before = ds.fingerprint("hang_leg2")
     assert ds.fingerprint("hang_leg2") == before

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import published_layouts
+import published_layouts as layouts
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -34,7 +34,7 @@ def write_repo(root: Path, seed: int, n: int) -> Path:
     t, q, acc, gyr, mag = random_imu(seed, n)
     path = root / "repoimu" / "TStick" / "TStick_Test09_Trial3.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(published_layouts.REPO_HEAD + published_layouts.repoimu_rows(t, q, acc, gyr, mag, fmt="%.17g"))
+    path.write_text(layouts.REPO_HEAD + layouts.repoimu_rows(t, q, acc, gyr, mag, fmt="%.17g"))
     return path
 
 
@@ -45,9 +45,9 @@ def load_repo(root: Path):
 def write_euroc(root: Path, seed: int, n: int) -> Path:
     t, q, acc, gyr, mag = random_imu(seed, n)
     seq = root / "euroc" / "V2_02_medium"
-    m = published_layouts.Motion(t, q, gyr, acc, mag)
-    published_layouts.write_euroc_gt(seq, m)
-    return published_layouts.write_imu0(seq, m)
+    m = layouts.Motion(t, q, gyr, acc, mag)
+    layouts.write_euroc_gt(seq, m)
+    return layouts.write_imu0(seq, m)
 
 
 def load_euroc(root: Path):
@@ -56,7 +56,7 @@ def load_euroc(root: Path):
 
 def write_ridi(root: Path, seed: int, n: int) -> Path:
     t, q, acc, gyr, mag = random_imu(seed, n)
-    return published_layouts.write_ridi(root / "ridi", "tang_bag1", published_layouts.Motion(t, q, gyr, acc, 40 * mag))
+    return layouts.write_ridi(root / "ridi", "tang_bag1", layouts.Motion(t, q, gyr, acc, 40 * mag))
 
 
 def load_ridi(root: Path):
@@ -65,7 +65,8 @@ def load_ridi(root: Path):
 
 def write_oxiod(root: Path, seed: int, n: int) -> Path:
     t, q, acc, gyr, mag = random_imu(seed, n)
-    imu, _ = published_layouts.write_oxiod(root / "oxiod", "handbag", "data1", 2, published_layouts.Motion(t, q, gyr, acc, 40 * mag), Q.identity())
+    imu, _ = layouts.write_oxiod(root / "oxiod", "handbag", "data1", 2, layouts.Motion(t, q, gyr, acc, 40 * mag),
+                                 Q.identity())
     return imu
 
 
@@ -181,8 +182,8 @@ def test_corrupted_csv_fails_clearly_or_loads_exactly_the_intact_rows(seed, n, a
 def test_ridi_csv_written_by_pandas_reads_back(tmp_path):
     """The unnamed first column of pandas' to_csv is ignored; float ns timestamps are exact."""
     t, q, acc, gyr, mag = random_imu(5, 50)
-    path = published_layouts.write_ridi(tmp_path / "ridi", "ma_hand3", published_layouts.Motion(t, q, gyr, acc, 40 * mag))
+    path = layouts.write_ridi(tmp_path / "ridi", "ma_hand3", layouts.Motion(t, q, gyr, acc, 40 * mag))
     df = pd.read_csv(path)
-    assert df.columns[0].startswith("Unnamed") and list(df.columns[1:]) == published_layouts.RIDI_COLUMNS
+    assert df.columns[0].startswith("Unnamed") and list(df.columns[1:]) == layouts.RIDI_COLUMNS
     tr = get_dataset("ridi", tmp_path).load_trial("ma_hand3")
     assert np.allclose(tr.t, t - t[0], atol=1e-9)

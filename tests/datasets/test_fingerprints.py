@@ -3,7 +3,7 @@ synthetic trials: spec and seed; a transformed trial: the chain). No code goes i
 adapter, the readers or the generator leaves it unchanged and a changed fingerprint means changed data."""
 import inspect
 
-import published_layouts
+import published_layouts as layouts
 import pytest
 
 from imubench.datasets import get_dataset
@@ -17,7 +17,7 @@ STEM = "07_undisturbed_fast_rotation_B"
 
 @pytest.fixture
 def broad_root(tmp_path):
-    published_layouts.write_broad(tmp_path / "broad", STEM, published_layouts.motion(285.714, 6.0, seed=5), 285.714)
+    layouts.write_broad(tmp_path / "broad", STEM, layouts.motion(285.714, 6.0, seed=5), 285.714)
     return tmp_path
 
 
@@ -30,7 +30,7 @@ def no_source(monkeypatch):
 
 
 def test_fingerprints_read_no_code(broad_root, no_source):
-    published_layouts.write_ridi(broad_root / "ridi", "hang_leg2", published_layouts.motion(200.0, 3.0, seed=6))
+    layouts.write_ridi(broad_root / "ridi", "hang_leg2", layouts.motion(200.0, 3.0, seed=6))
     assert len(get_dataset("broad", broad_root).fingerprint(STEM)) == 64
     assert len(get_dataset("ridi", broad_root).fingerprint("hang_leg2")) == 64
     assert len(SyntheticDataset().fingerprint("combined_100hz")) == 64
@@ -54,9 +54,9 @@ def test_other_adapter_code_same_data_same_fingerprint(broad_root):
 
 
 def test_changed_options_change_the_fingerprint(tmp_path):
-    m = published_layouts.motion(200.0, 3.0, seed=7)
-    published_layouts.write_imu0(tmp_path / "euroc" / "V1_02_medium", m)
-    published_layouts.write_euroc_gt(tmp_path / "euroc" / "V1_02_medium", m)
+    m = layouts.motion(200.0, 3.0, seed=7)
+    layouts.write_imu0(tmp_path / "euroc" / "V1_02_medium", m)
+    layouts.write_euroc_gt(tmp_path / "euroc" / "V1_02_medium", m)
     ds = get_dataset("euroc", tmp_path)
     before = ds.fingerprint("V1_02_medium")
     assert ds.with_options(subtract_bias=True).fingerprint("V1_02_medium") != before

@@ -3,7 +3,7 @@ estimators read a trial's samples without copying them (BROAD's MAT/HDF5 readers
 order; the Trial schema converts). One fixture per registered adapter, written in its published
 layout; real BROAD and RepoIMU trials too when ../shared/data is present."""
 import numpy as np
-import published_layouts
+import published_layouts as layouts
 import pytest
 
 from imubench.core.trial import Trial
@@ -24,50 +24,52 @@ def assert_c_layout(tr: Trial) -> None:
 
 
 def _broad(root, fmt):
-    published_layouts.write_broad(root / "broad", "07_undisturbed_fast_rotation_B", published_layouts.motion(285.714, 6.0, seed=5), 285.714, fmt)
+    layouts.write_broad(root / "broad", "07_undisturbed_fast_rotation_B", layouts.motion(285.714, 6.0, seed=5),
+                        285.714, fmt)
     return "07_undisturbed_fast_rotation_B"
 
 
 def _repoimu(root):
-    published_layouts.write_repoimu_tstick(root / "repoimu", "TStick_Test08_Trial1", published_layouts.motion(100.0, 8.0, seed=3),
-                           published_layouts.rotation((1, 0.1, -0.2), 2.7))
+    layouts.write_repoimu_tstick(root / "repoimu", "TStick_Test08_Trial1", layouts.motion(100.0, 8.0, seed=3),
+                           layouts.rotation((1, 0.1, -0.2), 2.7))
     return "TStick_Test08_Trial1"
 
 
 def _sassari(root):
-    published_layouts.write_sassari(root / "sassari", "medium_v4", published_layouts.motion(100.0, 8.0, seed=3))
-    return f"medium_v4_{published_layouts.SASSARI_UNITS[0]}"
+    layouts.write_sassari(root / "sassari", "medium_v4", layouts.motion(100.0, 8.0, seed=3))
+    return f"medium_v4_{layouts.SASSARI_UNITS[0]}"
 
 
 def _oxiod(root):
-    published_layouts.write_oxiod(root / "oxiod", "slow walking", "data2", 3, published_layouts.motion(100.0, 8.0, seed=3),
-                  published_layouts.rotation((0.05, 0.02, 1.0), 178.0))
+    layouts.write_oxiod(root / "oxiod", "slow walking", "data2", 3, layouts.motion(100.0, 8.0, seed=3),
+                  layouts.rotation((0.05, 0.02, 1.0), 178.0))
     return "slow_walking_data2_imu3"
 
 
 def _ridi(root):
-    published_layouts.write_ridi(root / "ridi", "hang_leg2", published_layouts.motion(200.0, 8.0, seed=6))
+    layouts.write_ridi(root / "ridi", "hang_leg2", layouts.motion(200.0, 8.0, seed=6))
     return "hang_leg2"
 
 
 def _ronin(root):
-    published_layouts.write_ronin(root / "ronin", "unseen_subjects_test_set", "a043_2", published_layouts.motion(200.0, 8.0, seed=7), start_frame=150)
+    layouts.write_ronin(root / "ronin", "unseen_subjects_test_set", "a043_2", layouts.motion(200.0, 8.0, seed=7),
+                        start_frame=150)
     return "a043_2"
 
 
 def _euroc(root):
-    m = published_layouts.motion(400.0, 8.0, seed=8)
+    m = layouts.motion(400.0, 8.0, seed=8)
     seq = root / "euroc" / "V1_02_medium"
-    published_layouts.write_imu0(seq, m.take(slice(0, None, 2)))
-    published_layouts.write_euroc_gt(seq, m.take(slice(401, None, 2)))
+    layouts.write_imu0(seq, m.take(slice(0, None, 2)))
+    layouts.write_euroc_gt(seq, m.take(slice(401, None, 2)))
     return "V1_02_medium"
 
 
 def _tumvi(root):
-    m = published_layouts.motion(600.0, 8.0, seed=9)
+    m = layouts.motion(600.0, 8.0, seed=9)
     seq = root / "tumvi" / "dataset-room3_512_16"
-    published_layouts.write_imu0(seq, m.take(slice(0, None, 3)))
-    published_layouts.write_tumvi_mocap(seq, m.take(slice(0, None, 5)))
+    layouts.write_imu0(seq, m.take(slice(0, None, 3)))
+    layouts.write_tumvi_mocap(seq, m.take(slice(0, None, 5)))
     return "room3"
 
 

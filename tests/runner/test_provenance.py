@@ -37,7 +37,8 @@ def test_git_commit_and_dirty_flags(checkout):
     git(checkout, "init", "-q")
     git(checkout, "add", ".")
     git(checkout, "commit", "-qm", "one")
-    head = subprocess.run(["git", "-C", str(checkout), "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    head = subprocess.run(["git", "-C", str(checkout), "rev-parse", "HEAD"], capture_output=True,
+                          text=True).stdout.strip()
     assert provenance.git_head() == head and provenance.git_commit() == head
     v = provenance.source_version("training")
     assert v["git_commit"] == head and v["git_dirty"] is False

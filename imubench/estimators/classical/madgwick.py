@@ -37,7 +37,8 @@ C45 = math.sqrt(0.5)
 
 
 @njit(fastmath=False, error_model="numpy", inline="always")
-def madgwick_step(w, x, y, z, gx, gy, gz, ax, ay, az, mx, my, mz, h, beta, mscale, use_acc, use_mag):  # pragma: no cover
+def madgwick_step(w, x, y, z, gx, gy, gz, ax, ay, az, mx, my, mz, h, beta, mscale, use_acc,
+                  use_mag):  # pragma: no cover
     """One Madgwick update of the NWU state ``(w, x, y, z)``: gyroscope ``g`` rad/s over
     ``h`` s, corrected along the gradient from the unit specific force ``a`` (when
     ``use_acc``) and the unit field ``m`` (when ``use_mag`` too). Returns the new state.

@@ -26,7 +26,8 @@ __all__ = ["Mahony", "Mahony9D", "mahony_kernel", "mahony_grid_kernel", "mahony_
 
 
 @njit(fastmath=False, error_model="numpy", inline="always")
-def mahony_step(w, x, y, z, ix, iy, iz, gx, gy, gz, ax, ay, az, mx, my, mz, h, kp, ki, use_acc, use_mag):  # pragma: no cover
+def mahony_step(w, x, y, z, ix, iy, iz, gx, gy, gz, ax, ay, az, mx, my, mz, h, kp, ki, use_acc,
+                use_mag):  # pragma: no cover
     """One Mahony update of the attitude ``(w, x, y, z)`` (sensor -> ENU) and the integral
     ``i``: gyroscope ``g`` rad/s over ``h`` s, corrected from the unit specific force ``a``
     (when ``use_acc``) and the unit field ``m`` (when ``use_mag`` too). Returns the new
