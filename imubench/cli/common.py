@@ -135,3 +135,36 @@ def run_params(params_file: str | None, set_options: tuple[str, ...], labels: li
         file_params = {k: v for k, v in file_params.items() if k in wanted}
     return merge_params(file_params, parse_set_options(set_options),
                         note=lambda text: err_console.print(f"note: {text}", highlight=False, soft_wrap=True))
+
+
+def job_progress(label: str, quiet: bool):
+    """A rich progress bar of finished jobs on stderr (``imubench run``, ``imubench sweep``) and the
+    ``progress(done, total, failed)`` callback that drives it; ``quiet``: no bar."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    bar = Progress(TextColumn(f"[bold]{label}"), BarColumn(), MofNCompleteColumn(),
+                   TextColumn("{task.fields[failed]} failed"), TimeElapsedColumn(), TextColumn("ETA"),
+                   TimeRemainingColumn(), console=err_console, disable=quiet, transient=False)
+    task = bar.add_task("jobs", total=None, failed=0)
+
+    def on_progress(done: int, total: int, failed: int) -> None:
+        if not bar.live.is_started:
+            bar.start()
+        bar.update(task, completed=done, total=total, failed=failed)
+
+    return bar, on_progress
+
+
+def exit_interrupted(exc, resume_command: str | None = None) -> None:
+    """Say what an interrupted run kept and how to finish it, then exit 128 + signal (or 4)."""
+    err_console.print(f"[bold yellow]interrupted:[/] {exc.reason}: {exc.done} of {exc.total} jobs finished "
+                      f"and kept in {exc.run_dir}", highlight=False, soft_wrap=True)
+    err_console.print(f"resume with: {resume_command or exc.resume_command}", highlight=False, soft_wrap=True)
+    sys.exit(128 + exc.signum if exc.signum else EXIT_INTERRUPTED)

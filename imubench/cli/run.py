@@ -7,7 +7,6 @@ from pathlib import Path
 
 import click
 from click.core import ParameterSource
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from ..core.metrics import METRICS
 from ..report.render import rich_tables
@@ -17,12 +16,13 @@ from ..runner.api import RunInterrupted, run
 from ..runner.executors import EXECUTORS
 from .common import (
     CATALOG,
-    EXIT_INTERRUPTED,
     EXIT_JOBS_FAILED,
     command_line,
     console,
     csv_list,
     err_console,
+    exit_interrupted,
+    job_progress,
     plugin_option,
     run_params,
     user_errors,
@@ -80,15 +80,7 @@ def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, exe
             log_fh.write(json.dumps(row, default=str) + "\n")
             log_fh.flush()
 
-    progress = Progress(TextColumn("[bold]imubench run"), BarColumn(), MofNCompleteColumn(),
-                        TextColumn("{task.fields[failed]} failed"), TimeElapsedColumn(), TextColumn("ETA"),
-                        TimeRemainingColumn(), console=err_console, disable=quiet, transient=False)
-    task = progress.add_task("jobs", total=None, failed=0)
-
-    def on_progress(done, total, failed):
-        if not progress.live.is_started:
-            progress.start()
-        progress.update(task, completed=done, total=total, failed=failed)
+    progress, on_progress = job_progress("imubench run", quiet)
 
     try:
         if click.get_current_context().get_parameter_source("executor") is ParameterSource.DEFAULT:
@@ -100,10 +92,7 @@ def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, exe
                  notice=lambda msg: err_console.print(f"[yellow]note:[/] {msg}", highlight=False, soft_wrap=True))
     except RunInterrupted as exc:
         progress.stop()
-        err_console.print(f"[bold yellow]interrupted:[/] {exc.reason}: {exc.done} of {exc.total} jobs finished "
-                          f"and kept in {exc.run_dir}", highlight=False, soft_wrap=True)
-        err_console.print(f"resume with: {exc.resume_command}", highlight=False, soft_wrap=True)
-        sys.exit(128 + exc.signum if exc.signum else EXIT_INTERRUPTED)
+        exit_interrupted(exc)
     finally:
         progress.stop()
         if log_fh:

@@ -1,17 +1,30 @@
 """`imubench sweep`: error against a varied quantity (rate, sensor noise and bias, disturbances)."""
 from __future__ import annotations
 
+import shlex
+
 import click
 from rich.table import Table
 from tabulate import tabulate
 
 from ..core.metrics import METRICS
 from ..report.terminal import print_table
+from ..runner.api import RunInterrupted
 from ..runner.executors import EXECUTORS
 from ..runner.rundir import SWEEP_CSV, SWEEP_MD
 from ..runner.store import atomic_write_text
 from ..sweep import sweep
-from .common import CATALOG, command_line, console, csv_list, plugin_option, run_params, user_errors
+from .common import (
+    CATALOG,
+    command_line,
+    console,
+    csv_list,
+    exit_interrupted,
+    job_progress,
+    plugin_option,
+    run_params,
+    user_errors,
+)
 
 
 @click.command("sweep")
@@ -36,15 +49,31 @@ from .common import CATALOG, command_line, console, csv_list, plugin_option, run
               help="Where jobs run: this process, a local process pool, or a Dask cluster.")
 @click.option("--jobs", "-j", type=int, default=None, help="Worker processes (default: CPU count).")
 @click.option("--no-cache", is_flag=True, help="Recompute every job (the result cache is used by default).")
+@click.option("--timeout", type=float, default=None, help="Seconds per job before it is marked failed.")
+@click.option("--resume", type=click.Path(file_okay=False, exists=True), default=None,
+              help="Finish an interrupted sweep's run directory (give the sweep's other options as before).")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar and no table.")
 @plugin_option
 @user_errors
 def sweep_cmd(estimators, datasets, vary, base, trials, data_root, set_, params_file, metric, out, executor, jobs,
-              no_cache, plugins) -> None:
+              no_cache, timeout, resume, quiet, plugins) -> None:
     """Re-run the benchmark over transformed copies of each trial; table and plot of error vs value."""
     params = run_params(params_file, set_, estimators)
-    res = sweep(estimators, datasets, vary, metric=metric, base=list(base), out=out, trials=trials, params=params,
-                data_root=data_root, executor=executor, jobs=jobs, cache=not no_cache, plugins=plugins,
-                command=command_line(click.get_current_context()))
+    command = command_line(click.get_current_context())
+    progress, on_progress = job_progress("imubench sweep", quiet)
+    try:
+        res = sweep(estimators, datasets, vary, metric=metric, base=list(base), out=out, trials=trials, params=params,
+                    data_root=data_root, executor=executor, jobs=jobs, cache=not no_cache, plugins=plugins,
+                    timeout=timeout, resume=resume, command=command, progress=on_progress)
+    except RunInterrupted as exc:
+        progress.stop()
+        again = [c for c in command if c != "--resume" and c != str(resume)]
+        exit_interrupted(exc, shlex.join([*again, "--resume", str(exc.run_dir)]))
+    finally:
+        progress.stop()
+    if quiet:
+        _write_markdown(res)
+        return
     table = res.table()
     rt = Table(title=f"{metric} error (RMSE, deg): mean [95 % CI] over trials, varying {res.name}")
     rt.add_column(res.name)
@@ -55,11 +84,16 @@ def sweep_cmd(estimators, datasets, vary, base, trials, data_root, set_, params_
     if (res.summary["seen_in_training"] > 0).any():
         rt.caption = "† includes trials the estimator saw in training (or validation)"
     print_table(console, rt)
-    md = tabulate(table.reset_index().values.tolist(), headers=[res.name, *table.columns], tablefmt="github")
-    atomic_write_text(res.run_dir / SWEEP_MD, md + "\n")
+    _write_markdown(res)
     failed = int(res.summary["failed"].sum())
     console.print(f"{len(res.jobs)} jobs ({failed} failed); summary: {res.run_dir / SWEEP_CSV}, "
                   f"plot: {res.run_dir / f'sweep_{metric}.png'}", highlight=False)
+
+
+def _write_markdown(res) -> None:
+    table = res.table()
+    md = tabulate(table.reset_index().values.tolist(), headers=[res.name, *table.columns], tablefmt="github")
+    atomic_write_text(res.run_dir / SWEEP_MD, md + "\n")
 
 
 def register(main: click.Group) -> None:

@@ -17,7 +17,7 @@ from ..core.metrics import METRICS
 from ..report.stats import bootstrap_ci
 from ..report.tables import format_mean_ci
 from ..runner.api import run
-from ..runner.rundir import SWEEP_CSV, SWEEP_JSON
+from ..runner.rundir import SWEEP_CSV, SWEEP_JSON, read_manifest
 from ..runner.store import atomic_write_text
 from ..transforms import parse_transform
 
@@ -126,7 +126,14 @@ def sweep(estimators: list[str] | str, datasets: list[str] | str, vary: str, met
     base = list(base or [])
     for b in base:
         parse_transform(b)
-    df = run(estimators, datasets, transforms=[[s, *base] for s in specs], out=out, **run_kwargs)
+    chains = [[s, *base] for s in specs]
+    resume = run_kwargs.get("resume")
+    if resume is not None:
+        recorded = (read_manifest(resume).get("config") or {}).get("transforms")
+        if recorded != chains:
+            raise UsageError(f"{resume} is not this sweep's run: it varied {recorded}, this sweep varies {chains} "
+                             "(give --vary and --with as in the first run)")
+    df = run(estimators, datasets, transforms=chains, out=out, **run_kwargs)
     run_dir = Path(df.attrs["run_dir"])
     result = SweepResult(name, metric, specs, df, summarise(df, metric, specs), run_dir)
     atomic_write_text(run_dir / SWEEP_CSV, result.summary.to_csv(index=False))
