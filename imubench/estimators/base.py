@@ -81,7 +81,8 @@ class Param:
 
     kind: ``"float"``, ``"int"``, ``"bool"``, ``"str"`` or ``"quat"`` (4 finite numbers
     ``w, x, y, z``, not all zero). low/high: inclusive bounds of a number (``low_open``/
-    ``high_open`` exclude them). choices: the allowed values of a string. none_ok: ``None``
+    ``high_open`` exclude them). choices: the allowed values of a string (for a quaternion: the
+    names of states it may also take, e.g. ``"broad"``). none_ok: ``None``
     is allowed too (meaning given in ``param_help``).
     """
 
@@ -99,10 +100,10 @@ class Param:
 
     def describe(self) -> str:
         """``"float > 0"``, ``"int in [1, 100]"``, ``"one of 'numba', 'filterpy'"``, … (for messages and help)."""
-        if self.choices:
+        if self.kind == "quat":
+            text = "4 numbers w,x,y,z" + "".join(f" or {c!r}" for c in self.choices)
+        elif self.choices:
             text = "one of " + ", ".join(map(repr, self.choices))
-        elif self.kind == "quat":
-            text = "4 numbers w,x,y,z"
         else:
             text = self.kind
             lo = None if self.low is None else f"{'>' if self.low_open else '>='} {self.low:g}"
@@ -133,6 +134,8 @@ class Param:
                 raise bad
             return value
         if self.kind == "quat":
+            if isinstance(value, str) and value.strip().lower() in self.choices:
+                return value.strip().lower()              # a named state (e.g. q0="broad")
             if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 4:
                 raise bad
             if not all(isinstance(x, (int, float, np.number)) and not isinstance(x, bool) for x in value):

@@ -46,7 +46,7 @@ def test_every_bad_value_in_one_message(tmp_path):
     assert "4 bad parameter values" in text
     for part in ("madgwick.beta: expected float >= 0", "vqf.tau_acc: expected float > 0, got 0",
                  "ekf.backend: expected one of 'numba', 'filterpy', got 'cuda'",
-                 "ekf.q0: expected 4 numbers w,x,y,z or None, got [0, 0, 0, 0]"):
+                 "ekf.q0: expected 4 numbers w,x,y,z or 'broad' or None, got [0, 0, 0, 0]"):
         assert part in text
     assert not out.exists()
 
@@ -162,3 +162,12 @@ def test_tune_grid_checked_against_the_declarations():
     trials = imubench.load_dataset("synthetic")[:1]
     with pytest.raises(UsageError, match=r"estimator 'madgwick': beta: expected float >= 0, got -1"):
         grid_search("madgwick", trials, {"beta": [-1, 0.1]})
+
+
+def test_quaternion_parameter_takes_its_named_states():
+    from imubench.estimators import Param
+    spec = Param("quat", none_ok=True, choices=("broad",))
+    assert spec.coerce("broad") == "broad" and spec.coerce(" BROAD ") == "broad"
+    assert spec.coerce([1, 0, 0, 0]) == (1.0, 0.0, 0.0, 0.0) and spec.coerce(None) is None
+    with pytest.raises(ValueError, match="4 numbers w,x,y,z or 'broad'"):
+        spec.coerce("north")

@@ -22,7 +22,7 @@ import math
 
 from ...core.jit import njit
 from ..base import EstimatorTags, Param, register_estimator
-from ._common import CompiledFilter, exp_half_step
+from ._common import Q0_STATES, CompiledFilter, exp_half_step
 
 __all__ = ["ComplementaryFilter", "ComplementaryFilter9D", "cf_kernel"]
 
@@ -123,7 +123,7 @@ class ComplementaryFilter(CompiledFilter):
         "tau": "time constant of the tilt correction, s (0: accelerometer only)",
         "q0": "initial attitude w,x,y,z sensor -> ENU, or None: from the first sample",
     }
-    param_spec = {"tau": Param("float", 0.0), "q0": Param("quat", none_ok=True)}
+    param_spec = {"tau": Param("float", 0.0), "q0": Param("quat", none_ok=True, choices=Q0_STATES)}
     tuning = "a priori default (τ = 1 s)"
     kernel = staticmethod(cf_kernel)
 
@@ -150,7 +150,7 @@ class ComplementaryFilter9D(CompiledFilter):
         "q0": "initial attitude w,x,y,z sensor -> ENU, or None: from the first sample",
     }
     param_spec = {"tau": Param("float", 0.0), "tau_mag": Param("float", 0.0, none_ok=True),
-                  "q0": Param("quat", none_ok=True)}
+                  "q0": Param("quat", none_ok=True, choices=Q0_STATES)}
     tuning = "a priori default (τ = τ_mag = 1 s)"
     kernel = staticmethod(cf_kernel)
     use_mag = True

@@ -37,7 +37,7 @@ import numpy as np
 from ...core.jit import njit
 from ...core.trial import Sensors
 from ..base import EstimatorTags, Param, register_estimator
-from ._common import CompiledFilter, exp_half_step, initial_attitude, sample_periods
+from ._common import Q0_STATES, CompiledFilter, exp_half_step, initial_attitude, sample_periods
 
 __all__ = ["EKF", "EKF9D", "ekf_kernel", "ekf_filterpy", "P0_QUAT_SIGMA", "BACKENDS", "DEFAULTS"]
 
@@ -370,7 +370,7 @@ _EKF_HELP = {
 _EKF_SPEC = {
     "gyr_noise": Param("float", 0.0, low_open=True), "bias_noise": Param("float", 0.0),
     "acc_noise": Param("float", 0.0, low_open=True), "bias_sigma0": Param("float", 0.0),
-    "backend": Param("str", choices=BACKENDS), "q0": Param("quat", none_ok=True),
+    "backend": Param("str", choices=BACKENDS), "q0": Param("quat", none_ok=True, choices=Q0_STATES),
 }
 #: default noise parameters, the one place both estimators' signatures and the kernel row read
 #: (gyr_noise rad/s/√Hz, bias_noise rad/s/√s, acc_noise m/s², mag_noise µT, bias_sigma0 rad/s)

@@ -25,7 +25,7 @@ import numpy as np
 
 from ...core.jit import njit
 from ..base import EstimatorTags, Param, register_estimator
-from ._common import CompiledFilter, as_bool, unit3
+from ._common import Q0_STATES, CompiledFilter, as_bool, unit3
 
 __all__ = ["Madgwick", "Madgwick9D", "madgwick_kernel", "madgwick_grid_kernel", "madgwick_step"]
 
@@ -175,7 +175,7 @@ _MADGWICK_HELP = {
     "beta": "gradient-descent gain β, rad/s (rate at which the correction rotates the estimate)",
     "q0": "initial attitude w,x,y,z sensor -> ENU, or None: from the first sample",
 }
-_MADGWICK_SPEC = {"beta": Param("float", 0.0), "q0": Param("quat", none_ok=True)}
+_MADGWICK_SPEC = {"beta": Param("float", 0.0), "q0": Param("quat", none_ok=True, choices=Q0_STATES)}
 
 
 @register_estimator("madgwick")

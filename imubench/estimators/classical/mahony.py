@@ -20,7 +20,7 @@ import numpy as np
 
 from ...core.jit import njit
 from ..base import EstimatorTags, Param, register_estimator
-from ._common import CompiledFilter, unit3
+from ._common import Q0_STATES, CompiledFilter, unit3
 
 __all__ = ["Mahony", "Mahony9D", "mahony_kernel", "mahony_grid_kernel", "mahony_step"]
 
@@ -153,7 +153,8 @@ _MAHONY_HELP = {
     "ki": "integral gain K_i, 1/s² (gyroscope-bias estimation; 0 disables it)",
     "q0": "initial attitude w,x,y,z sensor -> ENU, or None: from the first sample",
 }
-_MAHONY_SPEC = {"kp": Param("float", 0.0), "ki": Param("float", 0.0), "q0": Param("quat", none_ok=True)}
+_MAHONY_SPEC = {"kp": Param("float", 0.0), "ki": Param("float", 0.0), "q0": Param("quat", none_ok=True,
+                                                                                  choices=Q0_STATES)}
 
 
 @register_estimator("mahony")
