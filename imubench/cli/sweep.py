@@ -66,11 +66,11 @@ def sweep_cmd(estimators, datasets, vary, base, trials, data_root, set_, params_
                     data_root=data_root, executor=executor, jobs=jobs, cache=not no_cache, plugins=plugins,
                     timeout=timeout, resume=resume, command=command, progress=on_progress)
     except RunInterrupted as exc:
-        progress.stop()
+        _stop(progress)
         again = [c for c in command if c != "--resume" and c != str(resume)]
         exit_interrupted(exc, shlex.join([*again, "--resume", str(exc.run_dir)]))
     finally:
-        progress.stop()
+        _stop(progress)
     if quiet:
         _write_markdown(res)
         return
@@ -88,6 +88,11 @@ def sweep_cmd(estimators, datasets, vary, base, trials, data_root, set_, params_
     failed = int(res.summary["failed"].sum())
     console.print(f"{len(res.jobs)} jobs ({failed} failed); summary: {res.run_dir / SWEEP_CSV}, "
                   f"plot: {res.run_dir / f'sweep_{metric}.png'}", highlight=False)
+
+
+def _stop(progress) -> None:
+    if progress.live.is_started:                  # a bar never shown prints nothing (no stray newline)
+        progress.stop()
 
 
 def _write_markdown(res) -> None:

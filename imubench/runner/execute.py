@@ -197,7 +197,10 @@ def _run_one(job: Job, trial: Trial, fingerprint: str, cache: ResultCache | None
                        **{m: math.nan for m in METRICS}})
     row = {**_base_row(job), **result, "cached": False}
     if cache is not None and est is not None and result["status"] == STATUS_OK:
-        problem = cache.put(cache_key(job, est, fingerprint), result)
+        try:
+            problem = cache.put(cache_key(job, est, fingerprint), result)
+        except OSError as exc:  # a cache that cannot be written never fails a computed job
+            problem = f"{type(exc).__name__}: {exc}"
         if problem:
             row[CACHE_WRITE_ERROR] = problem  # the runner warns once and drops this field
     return row

@@ -116,6 +116,7 @@ class Manifest(TypedDict, total=False):
     status: str
     started: str
     finished: str
+    interrupted_by: str
     command: list[str]
     resumed: list[list[str]]
     config: dict[str, Any]
@@ -174,7 +175,7 @@ _MANIFEST_TYPES: dict[str, type | tuple[type, ...]] = {
     "imubench_run": int, "run_id": str, "status": str, "started": str, "finished": str, "command": list,
     "resumed": list, "config": dict, "environment": dict, "estimators": dict, "trials": dict, "seeds": dict,
     "n_jobs": int, "jobs_done": int, "jobs_failed": int, "jobs_cached": int, "wall_s": (int, float), "error": str,
-    "notes": list,
+    "notes": list, "interrupted_by": str,
 }
 assert set(_MANIFEST_TYPES) == set(Manifest.__annotations__)
 

@@ -3,6 +3,7 @@ a cache that cannot be written; a table whose first row has no result still prin
 from __future__ import annotations
 
 import pandas as pd
+import pytest
 from click.testing import CliRunner
 
 import imubench
@@ -10,6 +11,7 @@ from imubench.cli import main
 from imubench.estimators.base import _REGISTRY, register_estimator
 from imubench.runner import execute as X
 from imubench.runner import executors as E
+from imubench.runner.api import RunNotice
 from imubench.runner.rundir import read_metrics, write_metrics
 from imubench.runner.store import ResultCache
 
@@ -82,12 +84,12 @@ def test_cache_write_error_never_fails_a_computed_job(tmp_path, monkeypatch, cap
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(ResultCache, "put", full_disk)
-    monkeypatch.setattr(X, "_WARNED", set())
-    df = imubench.run(estimators="gyro,acc", datasets="synthetic", trials=TRIALS, executor="serial",
-                      out=tmp_path / "r", cache_dir=tmp_path / "cache")
+    with pytest.warns(RunNotice) as notes:
+        df = imubench.run(estimators="gyro,acc", datasets="synthetic", trials=TRIALS, executor="serial",
+                          out=tmp_path / "r", cache_dir=tmp_path / "cache")
     assert (df["status"] == "ok").all() and len(df) == 4
-    err = capsys.readouterr().err
-    assert err.count("result cache not written") == 1 and "No space left on device" in err
+    said = [str(n.message) for n in notes if "result cache cannot be written" in str(n.message)]
+    assert len(said) == 1 and "No space left on device" in said[0]
 
 
 def _first_row_without_result(df: pd.DataFrame) -> pd.DataFrame:
