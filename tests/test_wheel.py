@@ -19,7 +19,8 @@ REPO = Path(__file__).resolve().parents[1]
 PKG = REPO / "imubench"
 #: modules that locate files through ``__file__`` outside the package: reads of a checkout only
 CHECKOUT_ONLY = {"imubench/runner/provenance.py": "git commit of the checkout (None in an install)",
-                 "imubench/core/plugins.py": "the user's plugin files, by their own paths (no package data)"}
+                 "imubench/core/plugins.py": "the user's plugin files, by their own paths (no package data)",
+                 "imubench/runner/api.py": "whether __main__ has a file (can a worker import a class?); reads none"}
 #: ``Path(__file__)`` or ``importlib.resources.files(...)``: how a module finds its package data
 LOCATES_FILES = re.compile(r"\b__file__\b|(?<![\w])files\(")
 

@@ -113,13 +113,22 @@ def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, exe
     failed = df[df["status"] == "failed"]
     for _, r in failed.iterrows():
         err_console.print(f"[red]failed[/] {r['dataset']}/{r['trial']} {r['estimator']}: {r['error']}", highlight=False)
+    shown = _shown(run_dir)
     console.print(f"{len(df)} jobs ({int(df['cached'].sum())} from cache, {len(failed)} failed); "
-                  f"results: {run_dir / 'metrics.csv'}, manifest: {run_dir / 'manifest.json'}", highlight=False,
+                  f"results: {shown / 'metrics.csv'}, manifest: {shown / 'manifest.json'}", highlight=False,
                   soft_wrap=True)
     for p in plots:
-        console.print(f"boxplot: {p}", highlight=False, soft_wrap=True)
+        console.print(f"boxplot: {shown / Path(p).name}", highlight=False, soft_wrap=True)
     if len(failed):
         sys.exit(EXIT_JOBS_FAILED)
+
+
+def _shown(path: Path) -> Path:
+    """``path`` relative to the working directory when it lies below it (as the user typed it)."""
+    try:
+        return Path(path).resolve().relative_to(Path.cwd().resolve())
+    except ValueError:
+        return Path(path)
 
 
 def register(main: click.Group) -> None:

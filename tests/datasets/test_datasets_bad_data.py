@@ -7,6 +7,7 @@ warning and scores the trial). The genuine real trials raise no alarm (the thres
 them are in docs/datasets.md).
 """
 import json
+import re
 
 import bad_data as B
 import numpy as np
@@ -50,6 +51,10 @@ def _make(tmp_path, dataset, case, source):
     (B.broad_copy if dataset == "broad" else B.repoimu_copy)(tmp_path, case, source)
 
 
+def _squeeze(text: str) -> str:
+    return re.sub(r"[\s\u2500-\u257f]", "", text)
+
+
 def _verify(tmp_path, dataset):
     res = CliRunner().invoke(main, ["datasets", "verify", dataset, "--data-root", str(tmp_path), "--no-checksums"],
                              env={"COLUMNS": "400"})
@@ -69,7 +74,8 @@ def test_bad_data_matrix_verify_exits_1_naming_the_check(tmp_path, dataset, case
     check, _ = MATRIX[dataset, case]
     code, out = _verify(tmp_path, dataset)
     assert code == 1, out
-    assert check in out and "1 trial(s) failed" in out
+    # a table cell may wrap at any width: compare without spaces and box-drawing characters
+    assert _squeeze(check) in _squeeze(out) and "1 trial(s) failed" in out
     if case in HINTS and check.startswith("gyro_rate"):
         assert HINTS[case] in out
 
