@@ -29,7 +29,7 @@ REPO = Path(__file__).resolve().parents[2]
 SHARED = REPO.parent / "shared"
 #: pages with a test of their own, which also checks what the page's outputs mean
 DEDICATED = {"docs/your-estimator.md": "tests/docs/test_your_estimator.py",
-             "docs/your-data.md": "tests/docs/test_your_data.py"}
+             "docs/your-data.md": "tests/datasets/test_your_data_doc.py"}
 DOCS = [p for p in [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
         if str(p.relative_to(REPO)) not in DEDICATED]
 #: an untagged block whose first command line starts so is an example that must be tagged
