@@ -30,9 +30,12 @@ class Crash(Estimator):
     tuning = "none"
     def __init__(self):
         pass
-    def _estimate(self, s):
-        if s.n == 9000:
+    def estimate(self, trial):
+        if trial.name == "combined_100hz":          # the trial by its name, not by a length
             os._exit(13)
+        return super().estimate(trial)
+
+    def _estimate(self, s):
         return np.tile([1.0, 0, 0, 0], (s.n, 1))
 '''
 
