@@ -19,7 +19,7 @@ State ``x = (q_w, q_x, q_y, q_z, b_x, b_y, b_z)``: attitude sensor -> ENU and gy
   tilt, and the full gradient would let magnetic disturbances tilt the estimate).
 - each update is filterpy's: ``S = H P Hᵀ + R``, ``K = P Hᵀ S⁻¹``, ``x ← x + K (z − h)``,
   ``P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ`` (Joseph form); then ``q`` is renormalised
-  (``P`` is left as it is). One compiled helper ends both updates (``_joseph``).
+  (``P`` is left as it is).
 
 ``P₀ = diag(σ_q0² I₄, σ_b0² I₃)`` with ``σ_q0 = 0.05`` and ``σ_b0 = bias_sigma0``; ``q`` from
 the first sample (or ``q0``), ``b = 0``. ``backend="numba"`` (default) runs the twin,
@@ -38,13 +38,12 @@ from ...core.jit import njit
 from ...core.trial import Sensors
 from ..base import EstimatorTags, Param, register_estimator
 from ._common import Q0_STATES, CompiledFilter, exp_half_step, initial_attitude, sample_periods
+from ._ekf_steps import HORIZONTAL_EPS, accel_update, heading_update, initial_state, predict
 
 __all__ = ["EKF", "EKF9D", "ekf_kernel", "ekf_filterpy", "P0_QUAT_SIGMA", "BACKENDS", "DEFAULTS"]
 
 #: standard deviation of the initial quaternion components (≈ 6° of attitude)
 P0_QUAT_SIGMA = 0.05
-#: squared horizontal fraction of the field below which no heading update is made
-HORIZONTAL_EPS = 1e-6
 BACKENDS = ("numba", "filterpy")
 
 
@@ -148,214 +147,32 @@ def ekf_filterpy(gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray | None, dt: n
 
 # -- the numba twin ---------------------------------------------------------------------------
 @njit(fastmath=False, error_model="numpy")
-def _joseph(x, P, K, H, nz, r, y, G, T):  # pragma: no cover - compiled
-    """The end of every update (filterpy's equations), for ``nz`` measurement rows whose
-    Jacobian ``H`` (nz, 4) is zero in the bias columns: ``x ← x + K y``, then the Joseph form
-    ``P ← (I − K H) P (I − K H)ᵀ + r K Kᵀ`` (``R = r I``), then ``q`` renormalised.
-
-    ``I − K H`` differs from the identity only in its first four columns ``G`` (7, 4); the
-    products skip the known identity and zero blocks (only exact zeros are left out, in the
-    order of the full products)."""
-    for i in range(7):
-        v = 0.0
-        for j in range(nz):
-            v += K[i, j] * y[j]
-        x[i] += v
-    for i in range(7):
-        for j in range(4):
-            v = K[i, 0] * H[0, j]
-            for m in range(1, nz):
-                v += K[i, m] * H[m, j]
-            G[i, j] = (1.0 if i == j else 0.0) - v
-    # T = (I − K H) P: the first four columns of I − K H, plus row i of P for the bias rows
-    for i in range(7):
-        for j in range(7):
-            v = G[i, 0] * P[0, j] + G[i, 1] * P[1, j] + G[i, 2] * P[2, j] + G[i, 3] * P[3, j]
-            if i >= 4:
-                v += P[i, j]
-            T[i, j] = v
-    for i in range(7):
-        for j in range(i, 7):
-            v = T[i, 0] * G[j, 0] + T[i, 1] * G[j, 1] + T[i, 2] * G[j, 2] + T[i, 3] * G[j, 3]
-            if j >= 4:
-                v += T[i, j]
-            kk = K[i, 0] * K[j, 0]
-            for m in range(1, nz):
-                kk += K[i, m] * K[j, m]
-            v += r * kk
-            P[i, j] = v
-            P[j, i] = v
-    n = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2] + x[3] * x[3])
-    for i in range(4):
-        x[i] /= n
-
-
-@njit(fastmath=False, error_model="numpy")
-def _update(x, P, zv, dy, dz, r, H, PHT, S, SI, K, y, G, T):  # pragma: no cover - compiled
-    """One filterpy-style EKF update with the measurement ``q* ⊗ (0, 0, dy, dz) ⊗ q``."""
-    w, qx, qy, qz = x[0], x[1], x[2], x[3]
-    h0 = 2.0 * (qx * qy + w * qz) * dy + 2.0 * (qx * qz - w * qy) * dz
-    h1 = (w * w - qx * qx + qy * qy - qz * qz) * dy + 2.0 * (qy * qz + w * qx) * dz
-    h2 = 2.0 * (qy * qz - w * qx) * dy + (w * w - qx * qx - qy * qy + qz * qz) * dz
-    H[0, 0] = 2.0 * (qz * dy - qy * dz)
-    H[0, 1] = 2.0 * (qy * dy + qz * dz)
-    H[0, 2] = 2.0 * (qx * dy - w * dz)
-    H[0, 3] = 2.0 * (w * dy + qx * dz)
-    H[1, 0] = 2.0 * (w * dy + qx * dz)
-    H[1, 1] = 2.0 * (w * dz - qx * dy)
-    H[1, 2] = 2.0 * (qy * dy + qz * dz)
-    H[1, 3] = 2.0 * (qy * dz - qz * dy)
-    H[2, 0] = 2.0 * (w * dz - qx * dy)
-    H[2, 1] = -2.0 * (w * dy + qx * dz)
-    H[2, 2] = 2.0 * (qz * dy - qy * dz)
-    H[2, 3] = 2.0 * (qy * dy + qz * dz)
-    # PHT = P Hᵀ (7, 3); H is zero in the bias columns
-    for i in range(7):
-        for j in range(3):
-            PHT[i, j] = P[i, 0] * H[j, 0] + P[i, 1] * H[j, 1] + P[i, 2] * H[j, 2] + P[i, 3] * H[j, 3]
-    for i in range(3):
-        for j in range(3):
-            v = H[i, 0] * PHT[0, j] + H[i, 1] * PHT[1, j] + H[i, 2] * PHT[2, j] + H[i, 3] * PHT[3, j]
-            S[i, j] = v + (r if i == j else 0.0)
-    # SI = S⁻¹ (adjugate)
-    c00 = S[1, 1] * S[2, 2] - S[1, 2] * S[2, 1]
-    c01 = S[1, 2] * S[2, 0] - S[1, 0] * S[2, 2]
-    c02 = S[1, 0] * S[2, 1] - S[1, 1] * S[2, 0]
-    det = S[0, 0] * c00 + S[0, 1] * c01 + S[0, 2] * c02
-    SI[0, 0] = c00 / det
-    SI[1, 0] = c01 / det
-    SI[2, 0] = c02 / det
-    SI[0, 1] = (S[0, 2] * S[2, 1] - S[0, 1] * S[2, 2]) / det
-    SI[1, 1] = (S[0, 0] * S[2, 2] - S[0, 2] * S[2, 0]) / det
-    SI[2, 1] = (S[0, 1] * S[2, 0] - S[0, 0] * S[2, 1]) / det
-    SI[0, 2] = (S[0, 1] * S[1, 2] - S[0, 2] * S[1, 1]) / det
-    SI[1, 2] = (S[0, 2] * S[1, 0] - S[0, 0] * S[1, 2]) / det
-    SI[2, 2] = (S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]) / det
-    for i in range(7):
-        for j in range(3):
-            K[i, j] = PHT[i, 0] * SI[0, j] + PHT[i, 1] * SI[1, j] + PHT[i, 2] * SI[2, j]
-    y[0] = zv[0] - h0
-    y[1] = zv[1] - h1
-    y[2] = zv[2] - h2
-    _joseph(x, P, K, H, 3, r, y, G, T)
-
-
-@njit(fastmath=False, error_model="numpy")
-def _heading_update(x, P, mx, my, mz, rm, H, K, y, G, T):  # pragma: no cover - compiled
-    """The scalar heading update (filterpy's equations with the 1 × 7 tilt-decoupled H)."""
-    w, qx, qy, qz = x[0], x[1], x[2], x[3]
-    u = (1.0 - 2.0 * (qy * qy + qz * qz)) * mx + 2.0 * (qx * qy - w * qz) * my + 2.0 * (qx * qz + w * qy) * mz
-    v = 2.0 * (qx * qy + w * qz) * mx + (1.0 - 2.0 * (qx * qx + qz * qz)) * my + 2.0 * (qy * qz - w * qx) * mz
-    n2 = u * u + v * v
-    if n2 <= HORIZONTAL_EPS:
-        return
-    H[0, 0] = 2.0 * qz
-    H[0, 1] = 2.0 * qy
-    H[0, 2] = -2.0 * qx
-    H[0, 3] = -2.0 * w
-    r = rm / n2
-    for i in range(7):
-        K[i, 0] = P[i, 0] * H[0, 0] + P[i, 1] * H[0, 1] + P[i, 2] * H[0, 2] + P[i, 3] * H[0, 3]
-    S = H[0, 0] * K[0, 0] + H[0, 1] * K[1, 0] + H[0, 2] * K[2, 0] + H[0, 3] * K[3, 0] + r
-    SI = 1.0 / S
-    for i in range(7):
-        K[i, 0] *= SI
-    y[0] = 0.0 - math.atan2(u, v)
-    _joseph(x, P, K, H, 1, r, y, G, T)
-
-
-@njit(fastmath=False, error_model="numpy")
 def ekf_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
     """Batched EKF twin (see ``_common``); ``params[p] = (gyr_noise rad/s/√Hz, bias_noise
-    rad/s/√s, acc_noise m/s², mag_noise µT, bias_sigma0 rad/s)``; 9D when ``mag`` has N rows."""
+    rad/s/√s, acc_noise m/s², mag_noise µT, bias_sigma0 rad/s)``; 9D when ``mag`` has N rows.
+
+    The state (attitude, bias and covariance) is one tuple of scalars that the inlined steps of
+    ``_ekf_steps`` pass along, so it stays in registers; nothing is allocated."""
     use_mag = mag.shape[0] > 0
-    x = np.zeros(7)
-    P = np.zeros((7, 7))
-    FP = np.zeros((7, 7))
-    A = np.zeros((4, 4))
-    B = np.zeros((4, 3))
-    H = np.zeros((3, 4))
-    PHT = np.zeros((7, 3))
-    S = np.zeros((3, 3))
-    SI = np.zeros((3, 3))
-    K = np.zeros((7, 3))
-    G = np.zeros((7, 4))
-    T = np.zeros((7, 7))
-    y = np.zeros(3)
-    zv = np.zeros(3)
     for p in range(params.shape[0]):
         sg, sb, sa, sm, sb0 = params[p, 0], params[p, 1], params[p, 2], params[p, 3], params[p, 4]
         for s in range(starts.shape[0] - 1):
-            for i in range(4):
-                x[i] = q0[p, s, i]
-            for i in range(4, 7):
-                x[i] = 0.0
-            P[:, :] = 0.0
-            for i in range(4):
-                P[i, i] = P0_QUAT_SIGMA ** 2
-            for i in range(4, 7):
-                P[i, i] = sb0 * sb0
+            st = initial_state(q0[p, s, 0], q0[p, s, 1], q0[p, s, 2], q0[p, s, 3], P0_QUAT_SIGMA ** 2, sb0 * sb0)
             for k in range(starts[s], starts[s + 1]):
-                h = dt[k]
-                w, qx, qy, qz = x[0], x[1], x[2], x[3]
-                ox = gyr[k, 0] - x[4]
-                oy = gyr[k, 1] - x[5]
-                oz = gyr[k, 2] - x[6]
-                dw, ddx, ddy, ddz = exp_half_step(ox, oy, oz, h)
-                # A = M(δ), B = −h/2 Ξ(q)
-                A[0, 0], A[0, 1], A[0, 2], A[0, 3] = dw, -ddx, -ddy, -ddz
-                A[1, 0], A[1, 1], A[1, 2], A[1, 3] = ddx, dw, ddz, -ddy
-                A[2, 0], A[2, 1], A[2, 2], A[2, 3] = ddy, -ddz, dw, ddx
-                A[3, 0], A[3, 1], A[3, 2], A[3, 3] = ddz, ddy, -ddx, dw
-                hh = -0.5 * h
-                B[0, 0], B[0, 1], B[0, 2] = -qx * hh, -qy * hh, -qz * hh
-                B[1, 0], B[1, 1], B[1, 2] = w * hh, -qz * hh, qy * hh
-                B[2, 0], B[2, 1], B[2, 2] = qz * hh, w * hh, -qx * hh
-                B[3, 0], B[3, 1], B[3, 2] = -qy * hh, qx * hh, w * hh
-                # FP = F P with F = [[A, B], [0, I]]
-                for i in range(4):
-                    for j in range(7):
-                        FP[i, j] = (A[i, 0] * P[0, j] + A[i, 1] * P[1, j] + A[i, 2] * P[2, j] + A[i, 3] * P[3, j]
-                                    + B[i, 0] * P[4, j] + B[i, 1] * P[5, j] + B[i, 2] * P[6, j])
-                for i in range(4, 7):
-                    for j in range(7):
-                        FP[i, j] = P[i, j]
-                # P = FP Fᵀ + Q, Q = diag(σ_g² h/4 Ξ Ξᵀ, σ_b² h I) = diag(σ_g²/h B Bᵀ, σ_b² h I)
-                qg = sg * sg / h
-                for i in range(7):
-                    for j in range(i, 7):
-                        if j < 4:
-                            v = (FP[i, 0] * A[j, 0] + FP[i, 1] * A[j, 1] + FP[i, 2] * A[j, 2] + FP[i, 3] * A[j, 3]
-                                 + FP[i, 4] * B[j, 0] + FP[i, 5] * B[j, 1] + FP[i, 6] * B[j, 2])
-                            if i < 4:
-                                v += qg * (B[i, 0] * B[j, 0] + B[i, 1] * B[j, 1] + B[i, 2] * B[j, 2])
-                        else:
-                            v = FP[i, j]
-                            if i == j:
-                                v += sb * sb * h
-                        P[i, j] = v
-                        P[j, i] = v
-                # x⁻: q ⊗ δ, renormalised
-                nw = w * dw - qx * ddx - qy * ddy - qz * ddz
-                nx = w * ddx + qx * dw + qy * ddz - qz * ddy
-                ny = w * ddy - qx * ddz + qy * dw + qz * ddx
-                nz = w * ddz + qx * ddy - qy * ddx + qz * dw
-                n = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-                x[0], x[1], x[2], x[3] = nw / n, nx / n, ny / n, nz / n
+                st = predict(st, gyr[k, 0], gyr[k, 1], gyr[k, 2], dt[k], sg, sb)
                 ax, ay, az = acc[k, 0], acc[k, 1], acc[k, 2]
                 an = math.sqrt(ax * ax + ay * ay + az * az)
                 if an > 0.0:
-                    zv[0], zv[1], zv[2] = ax / an, ay / an, az / an
-                    _update(x, P, zv, 0.0, 1.0, (sa / an) ** 2, H, PHT, S, SI, K, y, G, T)
+                    st = accel_update(st, ax / an, ay / an, az / an, (sa / an) ** 2)
                 if use_mag:
                     mx, my, mz = mag[k, 0], mag[k, 1], mag[k, 2]
                     mn = math.sqrt(mx * mx + my * my + mz * mz)
                     if mn > 0.0:
-                        _heading_update(x, P, mx / mn, my / mn, mz / mn, (sm / mn) ** 2, H, K, y, G, T)
-                out[p, k, 0] = x[0]
-                out[p, k, 1] = x[1]
-                out[p, k, 2] = x[2]
-                out[p, k, 3] = x[3]
+                        st = heading_update(st, mx / mn, my / mn, mz / mn, (sm / mn) ** 2)
+                out[p, k, 0] = st[0]
+                out[p, k, 1] = st[1]
+                out[p, k, 2] = st[2]
+                out[p, k, 3] = st[3]
 
 
 # -- estimators -------------------------------------------------------------------------------
