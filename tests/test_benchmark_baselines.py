@@ -21,3 +21,57 @@ def test_dense_ekf_baseline_equals_the_kernel(name):
     ekf_kernel_dense(*args, a)
     est.kernel(*args, b)
     assert np.max(np.abs(a - b)) <= (0.0 if name == "ekf" else 1e-12)
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf9d"])
+def test_array_ekf_baseline_equals_the_kernel_bit_for_bit(name):
+    """Today's scalar-step kernel computes the bits of the array kernel it replaced, over several
+    trials and settings in one call, exact-zero accelerometer and magnetometer samples included."""
+    from benchmarks.baselines import ekf_kernel_arrays
+
+    trials = imubench.load_dataset("synthetic")[:4]
+    acc, mag = trials[1].acc.copy(), trials[1].mag.copy()
+    acc[100:103] = 0.0
+    mag[200:204] = 0.0
+    trials[1] = trials[1].replace(acc=acc, mag=mag)
+    est = imubench.get_estimator(name)
+    settings = [est.get_params(), {**est.get_params(), "gyr_noise": 0.02, "bias_noise": 1e-3, "acc_noise": 0.2,
+                                   "bias_sigma0": 0.05}]
+    n = sum(t.n for t in trials)
+    mag = np.concatenate([t.mag for t in trials]) if est.use_mag else np.zeros((0, 3))
+    q0 = np.stack([np.stack([initial_attitude(t.sensors(), est.use_mag) for t in trials])] * len(settings))
+    args = (np.concatenate([t.gyr for t in trials]), np.concatenate([t.acc for t in trials]), mag,
+            np.concatenate([sample_periods(t.sensors()) for t in trials]),
+            np.concatenate([[0], np.cumsum([t.n for t in trials])]).astype(np.int64), q0,
+            np.array([est.kernel_row(p) for p in settings]))
+    a, b = np.empty((len(settings), n, 4)), np.empty((len(settings), n, 4))
+    ekf_kernel_arrays(*args, a)
+    est.kernel(*args, b)
+    assert np.array_equal(a.view(np.int64), b.view(np.int64))
+
+
+@pytest.mark.parametrize("nz", [1, 3])
+def test_joseph_helper_equals_the_dense_update(nz):
+    """The array kernel's shared Joseph-form helper equals the dense textbook update."""
+    from benchmarks.baselines import _joseph_arrays
+
+    rng = np.random.default_rng(nz)
+    A = rng.normal(size=(7, 7))
+    P = A @ A.T + np.eye(7)
+    K = rng.normal(size=(7, 3))
+    H = np.zeros((3, 4))
+    H[:nz] = rng.normal(size=(nz, 4))
+    x = np.r_[rng.normal(size=4), rng.normal(size=3) * 1e-3]
+    y = np.r_[rng.normal(size=nz), np.zeros(3 - nz)]
+    r = 0.37
+    Hf = np.zeros((nz, 7))
+    Hf[:, :4] = H[:nz]
+    Kf = K[:, :nz]
+    I_KH = np.eye(7) - Kf @ Hf
+    P_want = I_KH @ P @ I_KH.T + r * Kf @ Kf.T
+    x_want = x + Kf @ y[:nz]
+    x_want[:4] /= np.linalg.norm(x_want[:4])
+    xs, Ps = x.copy(), P.copy()
+    _joseph_arrays(xs, Ps, K, H, nz, r, y, np.zeros((7, 4)), np.zeros((7, 7)))
+    assert np.allclose(Ps, P_want, rtol=1e-13, atol=1e-13) and np.array_equal(Ps, Ps.T)
+    assert np.allclose(xs, x_want, rtol=1e-14, atol=1e-15)
