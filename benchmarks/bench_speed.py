@@ -1,7 +1,11 @@
 """Speed where users wait (issue 17): estimate() against its raw kernel, the lock-step grid kernels
 against the scalar loop over settings, the metric pass of a grid, the EKF against its previous
-dense kernel, and the window models' batch size; each lever against the code path it replaced."""
+array and dense kernels, and the window models' batch size; each lever against the code path it replaced."""
 from __future__ import annotations
+
+import os
+import statistics
+import time
 
 import numpy as np
 
@@ -10,7 +14,7 @@ from imubench.core import fastmetrics as FM
 from imubench.estimators import get_estimator
 from imubench.estimators.classical._common import initial_attitude, sample_periods
 
-from .baselines import ekf_kernel_dense
+from .baselines import ekf_kernel_arrays, ekf_kernel_dense
 from .common import compare, data_root
 
 TITLE = "Speed levers: estimate() overhead, grid kernels, metric pass, EKF, window-model batch"
@@ -123,25 +127,62 @@ def metric_pass(trials, repeats: int, n_set: int = 30) -> list[dict]:
     return rows
 
 
-def ekf(trials, repeats: int) -> list[dict]:
+def _timed_alternation(candidates: dict, repeats: int) -> dict[str, dict[str, float]]:
+    """Medians of wall and CPU time (s) of the candidates run in alternation after one warm-up
+    round: on a shared machine the CPU time of this thread is what one core of its own would take."""
+    for fn in candidates.values():
+        fn()
+    wall: dict[str, list[float]] = {k: [] for k in candidates}
+    cpu: dict[str, list[float]] = {k: [] for k in candidates}
+    for _ in range(repeats):
+        for name, fn in candidates.items():
+            c0, t0 = time.thread_time(), time.perf_counter()
+            fn()
+            wall[name].append(time.perf_counter() - t0)
+            cpu[name].append(time.thread_time() - c0)
+    return {k: {"wall": statistics.median(wall[k]), "cpu": statistics.median(cpu[k])} for k in candidates}
+
+
+def ekf(trials, repeats: int, twin_samples: int = 3000) -> list[dict]:
+    """Today's scalar-step kernel against the array kernel it replaced and the dense kernel before
+    that (benchmarks/baselines.py), one setting, all trials in one call, one thread; and the
+    filterpy twin on the first ``twin_samples`` samples of the first trial."""
     rows = []
     gyr = np.concatenate([t.gyr for t in trials])
     acc = np.concatenate([t.acc for t in trials])
     n = len(gyr)
     dt = np.concatenate([sample_periods(t.sensors()) for t in trials])
     starts = np.concatenate([[0], np.cumsum([t.n for t in trials])]).astype(np.int64)
+    cut = slice(0, min(twin_samples, trials[0].n))
+    head = trials[0].replace(**{k: getattr(trials[0], k)[cut] for k in ("t", "gyr", "acc", "mag", "quat_ref",
+                                                                         "eval_mask")})
     for name in ("ekf", "ekf9d"):
         est = get_estimator(name)
         mag = np.concatenate([t.mag for t in trials]) if est.use_mag else np.zeros((0, 3))
         q0 = np.stack([initial_attitude(t.sensors(), est.use_mag) for t in trials])[None]
         prm = np.array([est.kernel_row(est.get_params())])
-        a, b = np.empty((1, n, 4)), np.empty((1, n, 4))
-        t = compare({"dense": lambda: ekf_kernel_dense(gyr, acc, mag, dt, starts, q0, prm, a),
-                     "now": lambda: est.kernel(gyr, acc, mag, dt, starts, q0, prm, b)}, repeats=repeats)
-        rows.append({"filter": name, "samples": n, "previous M samples/s": n / t["dense"]["median_s"] / 1e6,
-                     "now M samples/s": n / t["now"]["median_s"] / 1e6,
-                     "speed-up": t["dense"]["median_s"] / t["now"]["median_s"],
-                     "max |Δq|": float(np.max(np.abs(a - b)))})
+        out = {k: np.empty((1, n, 4)) for k in ("dense", "arrays", "now")}
+        load0 = os.getloadavg()[0]
+        t = _timed_alternation({
+            "dense": lambda: ekf_kernel_dense(gyr, acc, mag, dt, starts, q0, prm, out["dense"]),
+            "arrays": lambda: ekf_kernel_arrays(gyr, acc, mag, dt, starts, q0, prm, out["arrays"]),
+            "now": lambda: est.kernel(gyr, acc, mag, dt, starts, q0, prm, out["now"])}, repeats)
+        load = (load0 + os.getloadavg()[0]) / 2
+        twin = est.estimate(head)
+        fp = get_estimator(name, backend="filterpy").estimate(head)
+        sign = np.where(np.sum(twin * fp, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+        rows.append({"filter": name, "samples": n,
+                     "dense M/s": n / t["dense"]["wall"] / 1e6, "array M/s": n / t["arrays"]["wall"] / 1e6,
+                     "now M/s": n / t["now"]["wall"] / 1e6,
+                     "now M/s (CPU time)": n / t["now"]["cpu"] / 1e6,
+                     "× array": t["arrays"]["wall"] / t["now"]["wall"],
+                     "× array (CPU time)": t["arrays"]["cpu"] / t["now"]["cpu"],
+                     "× dense": t["dense"]["wall"] / t["now"]["wall"],
+                     "bit-identical to array": bool(np.array_equal(out["arrays"].view(np.int64),
+                                                                   out["now"].view(np.int64))),
+                     "max |Δq| vs dense": float(np.max(np.abs(out["dense"] - out["now"]))),
+                     f"max |Δq| vs filterpy ({head.n} samples)": float(np.max(np.abs(twin - sign * fp))),
+                     "load avg": load})
     return rows
 
 
@@ -200,7 +241,8 @@ def run(quick: bool = False) -> dict:
             grid_kernels(trials, repeats),
         "Metric pass of a 30-setting grid (inclination, total_aligned) on a lock-step kernel's output":
             metric_pass(trials, repeats),
-        f"EKF twin against its previous dense kernel (benchmarks/baselines.py), {src}": ekf(trials, repeats),
+        f"EKF twin: scalar steps against the previous array and dense kernels (benchmarks/baselines.py), {src}, "
+        "one thread": ekf(trials, repeats),
         "Models A/B/C: windows per forward pass (stride 2, one torch thread)": window_batch(trials, repeats, quick),
     }
     if not quick:
@@ -214,8 +256,12 @@ def run(quick: bool = False) -> dict:
         "shared with the scalar kernel, so the output is bit-identical (column 'bit-identical').",
         "metric pass: a grid kernel's (N, 4, P) output is reordered by a compiled copy (numpy's copy of the "
         "transposed view is several times slower); the per-setting pass is unchanged (same bits).",
-        "EKF: one Joseph-update helper for both updates that skips the identity and zero blocks of I − K H "
-        "(H is zero in the bias columns); 6D bit-identical, 9D to 1e-14, filterpy twin to 1e-9 (tests).",
+        "EKF: the state (q, b and the 28 distinct covariance entries) is one tuple of 35 floats that straight-line "
+        "steps generated by tools/gen_ekf_steps.py pass along, so numba keeps it in registers and stack slots: no "
+        "arrays, no aliasing between P and its scratch matrices, no compiled calls that pass 14 arrays (each with "
+        "its reference count), no loops; the hot loop calls only sqrt/atan2. Same products in the same order as "
+        "the array kernel, so the output is bit-identical ('bit-identical to array'); filterpy twin to 1e-9 (tests). "
+        "'CPU time' columns: the thread's own CPU time, i.e. one core of its own on a machine that is shared.",
         "window models: 256 windows per forward pass instead of 2048 (the large batch's activations cost "
         "~10^5 minor page faults per call); identical output.",
         "all ratios: medians of runs in alternation in one process; the machine was heavily loaded "
