@@ -22,8 +22,9 @@ State ``x = (q_w, q_x, q_y, q_z, b_x, b_y, b_z)``: attitude sensor -> ENU and gy
   (``P`` is left as it is).
 
 ``P₀ = diag(σ_q0² I₄, σ_b0² I₃)`` with ``σ_q0 = 0.05`` and ``σ_b0 = bias_sigma0``; ``q`` from
-the first sample (or ``q0``), ``b = 0``. ``backend="numba"`` (default) runs the twin,
-``backend="filterpy"`` runs the same equations through
+the first sample (or ``q0``), ``b = 0``. ``backend="numba"`` (default) runs the twin, whose
+steps are straight-line scalar code over a tuple state (``_ekf_steps``, written by
+``tools/gen_ekf_steps.py``); ``backend="filterpy"`` runs the same equations through
 ``filterpy.kalman.ExtendedKalmanFilter`` sample by sample (tens of thousands of samples/s).
 """
 from __future__ import annotations
