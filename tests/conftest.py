@@ -46,6 +46,13 @@ def short_trial():
     return generate_trial(TrialSpec("short", 50.0, 20.0, 30.0, (0.05, 0.3), 0.0, ("test",)), 1)
 
 
+@pytest.fixture(scope="session")
+def moving_trial():
+    """12 s at 100 Hz of combined rotation and translation."""
+    from imubench.datasets.synthetic import TrialSpec, generate_trial
+    return generate_trial(TrialSpec("moving", 100.0, 12.0, 60.0, (0.1, 1.0), 2.0, ("test",)), 2)
+
+
 @pytest.fixture(autouse=True, scope="session")
 def _isolated_cache(tmp_path_factory):
     """Keep the result cache of the test session out of the user's home."""

@@ -78,6 +78,8 @@ def _net_options(values) -> dict:
 @click.option("--synthetic", type=int, default=0, show_default=True,
               help="Add this many randomised synthetic training trials.")
 @click.option("--net", "net", multiple=True, metavar="KEY=VALUE", help="Network width, repeatable: --net lstm=16.")
+@click.option("--malloc-tuning/--no-malloc-tuning", default=True, show_default=True,
+              help="Keep freed memory in the process (glibc mallopt): fewer page faults, same numbers.")
 @click.option("--resume", is_flag=True, help="Continue from OUT/last.pt (same settings required).")
 @click.option("--lr-find", is_flag=True, help="Run the learning-rate range test (writes lr_find.png/.csv) and exit.")
 @click.option("--export", "export_to", type=click.Path(dir_okay=False), default=None,
@@ -94,7 +96,7 @@ def _net_options(values) -> dict:
 def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, loss, batch_size, lr, lr_schedule,
               weight_decay, grad_clip, device, seed, threads, val_fraction, val_trials, stride, windows_per_epoch,
               val_stride, seq_len, tbptt, warmup, init_from_reference, burn_in, sequences_per_epoch, synthetic, net,
-              resume, lr_find, export_to, reproduce_from, tolerance, quiet) -> None:
+              malloc_tuning, resume, lr_find, export_to, reproduce_from, tolerance, quiet) -> None:
     """Train Model A, B, C, the GRU or grucf on dataset trials; the best validation epoch is OUT/best.pt.
 
     Example: imubench train --model modelb --datasets broad:train,repoimu:train --epochs 50
@@ -122,7 +124,7 @@ def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, los
                           seq_len=seq_len, tbptt=tbptt, warmup=warmup, init_from_reference=init_from_reference,
                           burn_in=burn_in,
                           sequences_per_epoch=sequences_per_epoch, synthetic=synthetic, net=_net_options(net),
-                          resume=resume, progress=not quiet, lr_find=lr_find,
+                          resume=resume, progress=not quiet, lr_find=lr_find, malloc_tuning=malloc_tuning,
                           command=shlex.join(command_line(ctx)))
     except ValueError as exc:
         raise UsageError(str(exc)) from exc

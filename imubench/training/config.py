@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from typing import Any
 
 from ..estimators.learned.losses import get_loss
@@ -12,7 +12,7 @@ from ..estimators.learned.networks import NETWORKS
 __all__ = ["TrainConfig", "RESUMABLE_CHANGES"]
 
 #: config fields that may change between a run and its resumption
-RESUMABLE_CHANGES = {"epochs", "resume", "threads", "progress", "out", "lr_find", "command"}
+RESUMABLE_CHANGES = {"epochs", "resume", "threads", "progress", "out", "lr_find", "command", "malloc_tuning"}
 
 
 @dataclass
@@ -52,6 +52,7 @@ class TrainConfig:
     progress: bool = True
     lr_find: bool = False
     command: str = ""                    # the command line that started the run (for the record)
+    malloc_tuning: bool = True           # keep freed memory in the process (glibc mallopt); speed only, same numbers
 
     def __post_init__(self) -> None:
         self.model = self.model.strip().lower()
@@ -80,8 +81,12 @@ class TrainConfig:
         return float(self.grad_clip)
 
     def fingerprint(self) -> str:
-        """Hash of the settings a resumed run must share with the original."""
-        d = {k: v for k, v in asdict(self).items() if k not in RESUMABLE_CHANGES}
+        """Hash of the settings a resumed run must share with the original. Fields at their default
+        value are left out, so an option added later (with a default) does not orphan older runs."""
+        defaults = {f.name: f.default if f.default is not MISSING else f.default_factory()
+                    for f in fields(self) if f.default is not MISSING or f.default_factory is not MISSING}
+        d = {k: v for k, v in asdict(self).items()
+             if k not in RESUMABLE_CHANGES and (k not in defaults or v != defaults[k])}
         if self.lr_schedule == "cosine":
             d["epochs"] = self.epochs
         return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]

@@ -15,9 +15,9 @@ import torch
 from ..core import quat as Q
 from ..core.trial import Trial
 from ..datasets.synthetic import SensorModel, TrialSpec, generate_trial
-from ..estimators.learned.windows import window_split
+from ..estimators.learned.windows import resample_signal, resampled_positions, window_split
 
-__all__ = ["TrainingSet", "split_by_trial", "random_synthetic_trials", "random_spec"]
+__all__ = ["TrainingSet", "split_by_trial", "random_synthetic_trials", "random_spec", "resample_trial"]
 
 
 def split_by_trial(trials: list[Trial], val_fraction: float, seed: int) -> tuple[list[Trial], list[Trial]]:
@@ -38,6 +38,22 @@ def split_by_trial(trials: list[Trial], val_fraction: float, seed: int) -> tuple
         for i, t in enumerate(group):
             (val if i in pick else train).append(t)
     return train, val
+
+
+def resample_trial(trial: Trial, fs_new: float) -> Trial:
+    """``trial`` at ``fs_new`` Hz for a fixed-rate window network: accelerometer and gyroscope by
+    :func:`~imubench.estimators.learned.windows.resample_signal` (the filter the estimator applies
+    at inference), the reference slerped at the new sample times (NaN where a neighbour is missing),
+    ``eval_mask`` from the nearest sample; no magnetometer (the networks do not use it)."""
+    if not trial.uniform:
+        raise ValueError(f"{trial.key}: resampling to a fixed input rate needs uniform sampling")
+    acc, fs_out = resample_signal(trial.acc, trial.fs, fs_new)
+    gyr, _ = resample_signal(trial.gyr, trial.fs, fs_new)
+    t = trial.t[0] + np.arange(len(acc)) / fs_out
+    j, u = resampled_positions(t, trial.fs, trial.n)
+    q = Q.slerp(trial.quat_ref[j], trial.quat_ref[np.minimum(j + 1, trial.n - 1)], u)
+    nearest = np.clip(np.rint((t - trial.t[0]) * trial.fs).astype(np.int64), 0, trial.n - 1)
+    return trial.replace(t=t, fs=fs_out, acc=acc, gyr=gyr, mag=None, quat_ref=q, eval_mask=trial.eval_mask[nearest])
 
 
 def random_spec(rng: np.random.Generator, name: str) -> TrialSpec:

@@ -68,8 +68,9 @@ class RunFolder:
 
 
 def write_log(path: Path, history: list[dict[str, Any]]) -> None:
-    """``log.csv``: epoch, training loss, validation inclination RMSE (deg), lr, seconds, best."""
-    fields = ["epoch", "train_loss", "val_incl_deg", "lr", "seconds", "best"]
+    """``log.csv``: epoch, training loss, validation inclination RMSE (deg), lr, seconds, best, examples
+    seen so far (windows for Models A/B/C, samples for the GRUs) and the epoch's CPU seconds."""
+    fields = ["epoch", "train_loss", "val_incl_deg", "lr", "seconds", "best", "seen", "cpu_seconds"]
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
         w.writeheader()

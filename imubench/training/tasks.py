@@ -41,6 +41,11 @@ class WindowTask:
     def n_batches(self) -> int:
         return math.ceil(self.per_epoch / self.cfg.effective_batch_size)
 
+    @property
+    def seen_per_epoch(self) -> int:
+        """Training windows per epoch."""
+        return self.per_epoch
+
     def batches(self, rng: np.random.Generator, net: torch.nn.Module | None = None) -> Iterator:
         order = rng.permutation(len(self.targets))[: self.per_epoch]
         bs = self.cfg.effective_batch_size
@@ -70,6 +75,11 @@ class SequenceTask:
     @property
     def n_batches(self) -> int:
         return math.ceil(self.count / self.cfg.effective_batch_size)
+
+    @property
+    def seen_per_epoch(self) -> int:
+        """Training samples per epoch (sequences × seq_len, warm-up included)."""
+        return self.count * self.cfg.seq_len
 
     def batches(self, rng: np.random.Generator, net: torch.nn.Module | None = None) -> Iterator:
         """Batches ``(acc, gyr, dt, q, valid, state)`` of the epoch; ``state`` is None (the network's

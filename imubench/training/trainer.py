@@ -31,8 +31,9 @@ from ..estimators.learned.networks import NORMALISATION, build_network
 from ..estimators.learned.windows import window_split
 from ..runner.provenance import source_version
 from .config import TrainConfig
-from .data import TrainingSet, random_synthetic_trials, split_by_trial
+from .data import TrainingSet, random_synthetic_trials, resample_trial, split_by_trial
 from .lr_finder import find_lr
+from .memory import tune_malloc
 from .outputs import Progress, RunFolder
 from .tasks import make_task
 
@@ -93,6 +94,8 @@ def train(cfg: TrainConfig, log: Callable[[str], None] | None = None) -> dict[st
     """Train one network; returns a summary (paths, best validation error, timings)."""
     log = log or (lambda s: None)
     torch.set_num_threads(int(cfg.threads))
+    if cfg.malloc_tuning:
+        tune_malloc()
     device = models.resolve_device(cfg.device)
     folder = RunFolder(cfg.out)
 
@@ -119,7 +122,9 @@ def train(cfg: TrainConfig, log: Callable[[str], None] | None = None) -> dict[st
 
     torch.manual_seed(cfg.seed)
     net = build_network(cfg.model, **cfg.net).to(device)
-    data = TrainingSet(train_trials)
+    rate = float(getattr(net, "input_rate", 0.0))   # window networks with --net input_rate=HZ: a fixed window duration
+    data = TrainingSet([resample_trial(t, rate) if rate > 0 and abs(t.fs - rate) > 1e-9 * rate else t
+                        for t in train_trials])
     window = None if cfg.is_sequence else net.window
     task = make_task(cfg, data, window)
     meta: dict[str, Any] = {
@@ -161,7 +166,7 @@ def train(cfg: TrainConfig, log: Callable[[str], None] | None = None) -> dict[st
     clip = cfg.effective_grad_clip
     try:
         for epoch in range(start, cfg.epochs):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             rng = _seed_epoch(cfg, epoch)
             lr = _epoch_lr(cfg, epoch)
             for g in opt.param_groups:
@@ -187,7 +192,8 @@ def train(cfg: TrainConfig, log: Callable[[str], None] | None = None) -> dict[st
             improved = score < best_val
             history.append({"epoch": epoch + 1, "train_loss": total / max(count, 1), "val_incl_deg": val, "lr": lr,
                             "seconds": round(time.perf_counter() - t0, 2), "best": improved,
-                            "val_per_trial": per_trial})
+                            "val_per_trial": per_trial, "seen": (epoch + 1) * task.seen_per_epoch,
+                            "cpu_seconds": round(time.process_time() - c0, 2)})
             meta.update({"epochs_trained": epoch + 1, "training_seconds": round(train_seconds, 1),
                          "created": datetime.now(UTC).isoformat(timespec="seconds")})
             best_meta = None

@@ -170,3 +170,106 @@ def test_reproduce_repeats_a_recorded_training(tmp_path):
     assert "bit-identical" in res.output and "difference +0.0000°" in res.output
     bad = CliRunner().invoke(main, ["train", "--out", str(tmp_path / "x")])
     assert bad.exit_code != 0 and "--reproduce" in bad.output
+
+
+def test_fingerprint_ignores_options_at_their_default(tmp_path):
+    """An option added later with a default leaves the fingerprint (and so --resume) of older runs alone;
+    a changed value still changes it."""
+    import dataclasses
+
+    @dataclasses.dataclass
+    class Later(TrainConfig):
+        new_option: float = 0.5
+
+    base = _cfg(tmp_path, "fp")
+    later = Later(**dataclasses.asdict(base))
+    assert later.fingerprint() == base.fingerprint()
+    assert Later(**dataclasses.asdict(base), new_option=0.7).fingerprint() != base.fingerprint()
+    assert _cfg(tmp_path, "fp", weight_decay=0.1).fingerprint() != base.fingerprint()
+    assert _cfg(tmp_path, "fp", malloc_tuning=False).fingerprint() == base.fingerprint()
+
+
+def test_log_records_examples_seen_and_cpu_time(tmp_path):
+    res = train(_cfg(tmp_path, "seen", epochs=2))
+    assert [h["seen"] for h in res["history"]] == [300, 600]          # windows_per_epoch = 300
+    assert all(h["cpu_seconds"] > 0 for h in res["history"])
+    header = (tmp_path / "seen" / "log.csv").read_text().splitlines()[0].split(",")
+    assert header[-2:] == ["seen", "cpu_seconds"]
+    gru = train(_cfg(tmp_path, "seen-gru", model="gru", net=dict(hidden=4, layers=1), epochs=1, seq_len=30,
+                     sequences_per_epoch=6, batch_size=3, loss="incl"))
+    assert gru["history"][0]["seen"] == 6 * 30                        # samples: sequences × seq_len
+
+
+def test_tune_malloc_keeps_freed_memory():
+    """A training step frees its activations; by default glibc hands them back to the kernel and the next
+    step faults the pages in again. After tune_malloc they are reused (counts page faults, not time)."""
+    import subprocess
+    import sys
+    if not sys.platform.startswith("linux"):
+        pytest.skip("glibc mallopt: Linux only")
+    code = ("import resource, sys, torch\n"
+            "from imubench.training.memory import tune_malloc\n"
+            "ok = tune_malloc() if sys.argv[1] == '1' else True\n"
+            "torch.set_num_threads(1)\n"
+            "from imubench.estimators.learned.networks import build_network\n"
+            "torch.manual_seed(0)\n"
+            "net = build_network('modelc', filters=8, lstm=8, dense=16)\n"
+            "acc, gyr, fs = torch.randn(200, 100, 3), torch.randn(200, 100, 3), torch.full((200,), 100.0)\n"
+            "def step():\n"
+            "    net.zero_grad(set_to_none=True)\n"
+            "    net(acc, gyr, fs).sum().backward()\n"
+            "step()\n"
+            "f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
+            "for _ in range(5):\n"
+            "    step()\n"
+            "print(ok, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)\n")
+    faults = {}
+    for flag in ("0", "1"):
+        out = subprocess.run([sys.executable, "-c", code, flag], capture_output=True, text=True,
+                             check=True).stdout.split()
+        assert out[0] == "True"
+        faults[flag] = int(out[1])
+    assert faults["1"] * 4 < faults["0"]      # measured: 32 562 -> 2 993 minor faults over 5 steps
+
+
+def test_fixed_input_rate_trains_and_estimates_on_the_resampled_clock(tmp_path, moving_trial):
+    """--net input_rate=50: training windows come from trials resampled to 50 Hz (a 20-sample window
+    spans 0.4 s at any sensor rate); the estimator resamples a 100 Hz trial the same way, estimates
+    there and slerps back onto the trial's own samples."""
+    from imubench.core import quat as Q
+    from imubench.estimators.learned.windows import from_resampled, resample_signal
+    from imubench.training.data import resample_trial
+
+    res = train(_cfg(tmp_path, "rate", model="modelc",
+                     net=dict(window=20, filters=4, lstm=3, dense=8, input_rate=50.0)))
+    net, meta = load_checkpoint(res["best"], expected_arch="modelc")
+    assert meta["config"]["input_rate"] == 50.0 and np.isfinite(meta["val_incl_deg"])
+    half = resample_trial(moving_trial, 50.0)
+    assert half.fs == pytest.approx(50.0) and abs(half.n - moving_trial.n / 2) <= 1
+    data = TrainingSet([half])
+    assert np.all(data.p.fs == pytest.approx(50.0))
+    est = ModelCEstimator(weights=res["best"], stride=1, device="cpu")
+    q = est.estimate(moving_trial)
+    assert q.shape == (moving_trial.n, 4)
+    acc, fs = resample_signal(moving_trial.acc, moving_trial.fs, 50.0)
+    gyr, _ = resample_signal(moving_trial.gyr, moving_trial.fs, 50.0)
+    with torch.no_grad():
+        native = ModelCEstimator.from_network(net, stride=1, device="cpu")._windows(net.eval(), acc, gyr, fs)
+    expect = Q.remove_heading(from_resampled(native, fs, moving_trial.t))
+    assert np.max(np.abs(np.abs(np.sum(q * expect, axis=1)) - 1)) < 1e-9
+    # a trial already at the input rate is not resampled
+    assert np.allclose(est.estimate(half), Q.remove_heading(
+        ModelCEstimator.from_network(net, stride=1, device="cpu")._windows(net, half.acc, half.gyr, half.fs)))
+
+
+def test_learning_curves_from_logs_and_checkpoints(tmp_path):
+    from imubench.training.curves import checkpoint_point, plot_learning_curves, read_curve
+    res = train(_cfg(tmp_path, "curve", epochs=2))
+    rows = read_curve(tmp_path / "curve" / "log.csv")
+    assert [r[0] for r in rows] == [300, 600] and rows[1][2] > rows[0][2] > 0
+    assert [r[1] for r in rows] == pytest.approx([h["val_incl_deg"] for h in res["history"]])
+    best = read_checkpoint(res["best"])["metadata"]
+    assert checkpoint_point(res["best"]) == (best["best_epoch"] * 300, pytest.approx(best["val_incl_deg"]))
+    png = plot_learning_curves({"run": tmp_path / "curve" / "log.csv"}, tmp_path / "img" / "c.png",
+                               points={"best": res["best"]})
+    assert png.stat().st_size > 1000

@@ -26,7 +26,15 @@ from ...core.codehash import file_sha256
 from ...core.trial import Sensors
 from ..base import Estimator, EstimatorTags, Param
 from .checkpoint import CheckpointError, load_checkpoint
-from .windows import interpolate_strided, pad_edges, strided_targets, window_split, window_view
+from .windows import (
+    from_resampled,
+    interpolate_strided,
+    pad_edges,
+    resample_signal,
+    strided_targets,
+    window_split,
+    window_view,
+)
 
 #: why a yaw-free network cannot pass the rotation-tracking check
 YAW_FREE_REASON = ("yaw-free output (ZYX yaw set to 0 by construction, as in the authors' code): the heading part "
@@ -163,20 +171,29 @@ class _WindowEstimator(_LearnedBase):
     @torch.no_grad()
     def _estimate(self, s: Sensors) -> np.ndarray:
         net = self._net()
+        rate = float(getattr(net, "input_rate", 0.0))
+        if rate > 0 and abs(s.fs - rate) > 1e-9 * rate:   # a fixed-rate network: resample, estimate, map back
+            acc, fs = resample_signal(s.acc, s.fs, rate)
+            gyr, _ = resample_signal(s.gyr, s.fs, rate)
+            return Q.remove_heading(from_resampled(self._windows(net, acc, gyr, fs), fs, s.t))
+        # slerp between two yaw-free attitudes is not exactly yaw-free: remove the residual (float64)
+        return Q.remove_heading(self._windows(net, s.acc, s.gyr, s.fs))
+
+    @torch.no_grad()
+    def _windows(self, net: torch.nn.Module, acc_in: np.ndarray, gyr_in: np.ndarray, fs_in: float) -> np.ndarray:
+        """(N, 4) estimates for signals sampled at ``fs_in`` Hz: strided windows, slerped in between."""
         dev = next(net.parameters()).device
-        window = net.window
-        targets = strided_targets(s.n, int(self.stride))
-        acc = window_view(torch.from_numpy(pad_edges(s.acc, window)).float(), window)
-        gyr = window_view(torch.from_numpy(pad_edges(s.gyr, window)).float(), window)
+        window, n = net.window, len(acc_in)
+        targets = strided_targets(n, int(self.stride))
+        acc = window_view(torch.from_numpy(pad_edges(acc_in, window)).float(), window)
+        gyr = window_view(torch.from_numpy(pad_edges(gyr_in, window)).float(), window)
         idx = torch.from_numpy(targets)
         out = []
         for i in range(0, len(targets), int(self.batch_size)):
             j = idx[i:i + int(self.batch_size)]
-            fs = torch.full((len(j),), float(s.fs), device=dev)
+            fs = torch.full((len(j),), float(fs_in), device=dev)
             out.append(net(acc[j].to(dev), gyr[j].to(dev), fs).double().cpu())
-        q = torch.cat(out).numpy()
-        # slerp between two yaw-free attitudes is not exactly yaw-free: remove the residual (float64)
-        return Q.remove_heading(interpolate_strided(targets, q, s.n))
+        return interpolate_strided(targets, torch.cat(out).numpy(), n)
 
 
 class ModelAEstimator(_WindowEstimator):

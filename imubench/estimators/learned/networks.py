@@ -69,12 +69,16 @@ class WindowNet(nn.Module):
 
     arch: ClassVar[str] = ""
 
-    def __init__(self, window: int, noise_std: float):
+    def __init__(self, window: int, noise_std: float, input_rate: float = 0.0):
         super().__init__()
         if window < 3:
             raise ValueError(f"window must be at least 3 samples, got {window}")
+        if input_rate < 0:
+            raise ValueError(f"input_rate must be 0 (native rate) or a rate in Hz, got {input_rate}")
         self.window = int(window)
         self.noise_std = float(noise_std)
+        #: Hz; 0: the trial's own rate (the paper); else trials are resampled to it in training and inference
+        self.input_rate = float(input_rate)
         self.noise_acc = GaussianNoise(noise_std)
         self.noise_gyr = GaussianNoise(noise_std)
 
@@ -112,8 +116,9 @@ class ModelA(WindowNet):
     arch = "modela"
 
     def __init__(self, window: int = 100, filters: int = 128, kernel: int = 11, lstm: int = 128,
-                 dense: int = 256, pool: int = 3, dropout: float = 0.2, noise_std: float = 0.25):
-        super().__init__(window, noise_std)
+                 dense: int = 256, pool: int = 3, dropout: float = 0.2, noise_std: float = 0.25,
+                 input_rate: float = 0.0):
+        super().__init__(window, noise_std, input_rate)
         self.filters, self.kernel, self.lstm, self.dense = filters, kernel, lstm, dense
         self.pool, self.dropout_p = pool, dropout
         self.axis_conv = _same_conv(6, 6 * filters, kernel, groups=6)
@@ -131,7 +136,8 @@ class ModelA(WindowNet):
 
     def config(self) -> dict[str, Any]:
         return {"window": self.window, "filters": self.filters, "kernel": self.kernel, "lstm": self.lstm,
-                "dense": self.dense, "pool": self.pool, "dropout": self.dropout_p, "noise_std": self.noise_std}
+                "dense": self.dense, "pool": self.pool, "dropout": self.dropout_p, "noise_std": self.noise_std,
+                "input_rate": self.input_rate}
 
     def forward(self, acc: torch.Tensor, gyr: torch.Tensor, fs: torch.Tensor) -> torch.Tensor:
         a, g, f = self._inputs(acc, gyr, fs)
@@ -156,8 +162,8 @@ class ModelB(WindowNet):
     arch = "modelb"
 
     def __init__(self, window: int = 100, lstm: int = 50, dense: int = 256, dropout: float = 0.2,
-                 noise_std: float = 0.25):
-        super().__init__(window, noise_std)
+                 noise_std: float = 0.25, input_rate: float = 0.0):
+        super().__init__(window, noise_std, input_rate)
         self.lstm, self.dense, self.dropout_p = lstm, dense, dropout
         self.axis_lstms = nn.ModuleList(nn.LSTM(1, lstm, batch_first=True, bidirectional=True) for _ in range(6))
         self.drop = nn.Dropout(dropout)
@@ -169,7 +175,7 @@ class ModelB(WindowNet):
 
     def config(self) -> dict[str, Any]:
         return {"window": self.window, "lstm": self.lstm, "dense": self.dense, "dropout": self.dropout_p,
-                "noise_std": self.noise_std}
+                "noise_std": self.noise_std, "input_rate": self.input_rate}
 
     def forward(self, acc: torch.Tensor, gyr: torch.Tensor, fs: torch.Tensor) -> torch.Tensor:
         a, g, f = self._inputs(acc, gyr, fs)
@@ -194,8 +200,8 @@ class ModelC(WindowNet):
     arch = "modelc"
 
     def __init__(self, window: int = 100, filters: int = 128, kernel: int = 11, lstm: int = 128,
-                 dense: int = 256, pool: int = 3, noise_std: float = 0.25):
-        super().__init__(window, noise_std)
+                 dense: int = 256, pool: int = 3, noise_std: float = 0.25, input_rate: float = 0.0):
+        super().__init__(window, noise_std, input_rate)
         self.filters, self.kernel, self.lstm, self.dense, self.pool = filters, kernel, lstm, dense, pool
         mish = nn.Mish
 
@@ -215,7 +221,7 @@ class ModelC(WindowNet):
 
     def config(self) -> dict[str, Any]:
         return {"window": self.window, "filters": self.filters, "kernel": self.kernel, "lstm": self.lstm,
-                "dense": self.dense, "pool": self.pool, "noise_std": self.noise_std}
+                "dense": self.dense, "pool": self.pool, "noise_std": self.noise_std, "input_rate": self.input_rate}
 
     def forward(self, acc: torch.Tensor, gyr: torch.Tensor, fs: torch.Tensor) -> torch.Tensor:
         a, g, f = self._inputs(acc, gyr, fs)

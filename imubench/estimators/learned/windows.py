@@ -6,15 +6,24 @@ future samples; the estimate for ``k`` needs data up to ``k + 50``). Edges: the 
 repeating its first sample ``past`` times and its last sample ``lookahead`` times, so every
 sample, including the first and last, has a full window. Strided inference evaluates the
 targets ``0, s, 2s, …`` and always the last sample, and fills the samples in between by slerp.
+
+A network trained at a fixed input rate (``input_rate``, Hz) sees every trial resampled to that
+rate (:func:`resample_signal`, the same polyphase filter in training and inference), so its window
+spans a fixed duration (100 samples at 100 Hz: 1 s, whatever the sensor's rate); its estimates are
+slerped back onto the trial's own timestamps (:func:`from_resampled`).
 """
 from __future__ import annotations
 
+from fractions import Fraction
+
 import numpy as np
 import torch
+from scipy.signal import resample_poly
 
 from ...core import quat as Q
 
-__all__ = ["window_split", "pad_edges", "window_view", "strided_targets", "interpolate_strided", "window_indices"]
+__all__ = ["window_split", "pad_edges", "window_view", "strided_targets", "interpolate_strided", "window_indices",
+           "resample_signal", "from_resampled", "resampled_positions"]
 
 
 def window_split(window: int) -> tuple[int, int]:
@@ -62,3 +71,31 @@ def interpolate_strided(targets: np.ndarray, q_targets: np.ndarray, n: int) -> n
     j = np.clip(np.searchsorted(targets, k, side="right") - 1, 0, len(targets) - 2)
     u = (k - targets[j]) / (targets[j + 1] - targets[j])
     return Q.slerp(q_targets[j], q_targets[j + 1], u)
+
+
+def resample_signal(x: np.ndarray, fs: float, fs_new: float) -> tuple[np.ndarray, float]:
+    """Uniformly sampled (N, C) signal at ``fs`` Hz -> ``(y, fs_out)``: polyphase resampling
+    (``scipy.signal.resample_poly``, Kaiser anti-aliasing filter, linear end padding) by the rate
+    ratio as a fraction with denominator ≤ 1000 (so ``fs_out`` may differ from ``fs_new`` by that
+    rounding); sample ``j`` of ``y`` lies at ``j / fs_out`` s after the first input sample, and the
+    last one no later than the last input sample."""
+    ratio = Fraction(float(fs_new) / float(fs)).limit_denominator(1000)
+    up, down = ratio.numerator, ratio.denominator
+    n_out = (len(x) - 1) * up // down + 1
+    return resample_poly(np.asarray(x, dtype=float), up, down, axis=0, padtype="line")[:n_out], float(fs) * up / down
+
+
+def resampled_positions(t: np.ndarray, fs_out: float, n_out: int) -> tuple[np.ndarray, np.ndarray]:
+    """For times ``t`` (s) the resampled sample ``j`` (M,) before each and the fraction ``u`` (M,)
+    in [0, 1] towards ``j + 1`` (sample ``j`` of the resampled signal lies at ``t[0] + j / fs_out``)."""
+    p = (np.asarray(t, dtype=float) - t[0]) * fs_out
+    j = np.clip(np.floor(p).astype(np.int64), 0, max(n_out - 2, 0))
+    return j, np.clip(p - j, 0.0, 1.0)
+
+
+def from_resampled(q: np.ndarray, fs_out: float, t: np.ndarray) -> np.ndarray:
+    """Quaternions (M, 4) at the resampled samples -> (len(t), 4) at times ``t`` (slerp)."""
+    if len(q) == 1:
+        return np.repeat(q, len(t), axis=0)
+    j, u = resampled_positions(t, fs_out, len(q))
+    return Q.slerp(q[j], q[j + 1], u)

@@ -1,5 +1,5 @@
-"""Fixtures for the learned-estimator tests: one torch thread, tiny networks, a moving synthetic trial
-(short_trial is shared, in tests/conftest.py)."""
+"""Fixtures for the learned-estimator tests: one torch thread, tiny networks, random quaternions
+(short_trial and the moving synthetic trial moving_trial are shared, in tests/conftest.py)."""
 from __future__ import annotations
 
 import numpy as np
@@ -7,8 +7,6 @@ import pytest
 
 torch = pytest.importorskip("torch")
 torch.set_num_threads(1)
-
-from imubench.datasets.synthetic import TrialSpec, generate_trial  # noqa: E402
 
 #: tiny constructor settings per architecture (same architecture, small widths)
 TINY = {
@@ -18,12 +16,6 @@ TINY = {
     "gru": dict(hidden=8, layers=2),
     "grucf": dict(hidden=6),
 }
-
-
-@pytest.fixture(scope="session")
-def moving_trial():
-    """12 s at 100 Hz of combined rotation and translation."""
-    return generate_trial(TrialSpec("moving", 100.0, 12.0, 60.0, (0.1, 1.0), 2.0, ("test",)), 2)
 
 
 def _random_quats(rng: np.random.Generator, n: int) -> np.ndarray:

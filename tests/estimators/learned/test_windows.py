@@ -50,3 +50,29 @@ def test_interpolation_exact_at_targets_and_slerp_between():
     _, ang = Q.to_axis_angle(q)
     np.testing.assert_allclose(np.degrees(ang), [0, 10, 20, 30, 40, 50, 60, 70, 80, 90], atol=1e-9)
     np.testing.assert_allclose(interpolate_strided(np.array([0]), qt[:1], 3), np.repeat(qt[:1], 3, axis=0))
+
+
+def test_resample_signal_keeps_a_band_limited_signal_and_its_clock():
+    from imubench.estimators.learned.windows import resample_signal
+    fs = 2000.0 / 7.0                                      # BROAD's 285.714 Hz
+    t = np.arange(5000) / fs
+    x = np.stack([np.sin(2 * np.pi * 1.3 * t), np.cos(2 * np.pi * 4.0 * t), 9.81 + 0 * t], axis=1)
+    y, fs_out = resample_signal(x, fs, 100.0)
+    assert fs_out == pytest.approx(100.0, rel=1e-12) and len(y) == 4999 * 7 // 20 + 1
+    tj = np.arange(len(y)) / fs_out
+    ref = np.stack([np.sin(2 * np.pi * 1.3 * tj), np.cos(2 * np.pi * 4.0 * tj), 9.81 + 0 * tj], axis=1)
+    inner = slice(20, -20)                                  # away from the padded ends
+    assert np.max(np.abs(y[inner] - ref[inner])) < 2e-3
+    assert tj[-1] <= t[-1] + 1e-12
+
+
+def test_from_resampled_slerps_back_onto_the_trial_clock():
+    from imubench.core import quat as Q
+    from imubench.estimators.learned.windows import from_resampled
+    fs_out = 50.0
+    tj = np.arange(101) / fs_out                            # 2 s at 50 Hz
+    rot = lambda tt: Q.from_axis_angle(np.array([1.0, 0.0, 0.0]), 0.5 * tt)   # 0.5 rad/s about x
+    t = 0.3 + np.arange(571) / 285.714                      # the trial's own clock, starting at 0.3 s
+    q = from_resampled(rot(tj), fs_out, t)
+    assert q.shape == (571, 4)
+    assert np.max(np.abs(np.abs(np.sum(q * rot(t - t[0]), axis=1)) - 1)) < 1e-12
