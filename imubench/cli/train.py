@@ -29,7 +29,8 @@ def _net_options(values) -> dict:
 
 @click.command("train")
 @click.option("--model", "-m", default=None,
-              help="modela, modelb, modelc, gru or grucf (case-insensitive); required unless --reproduce.")
+              help="modela, modelb, modelc, gru, grucf or a model a --plugin declares (case-insensitive); required "
+                   "unless --reproduce.")
 @click.option("--datasets", "-d", default=None, callback=csv_list,
               help="Comma-separated dataset specs, e.g. broad:train,repoimu:train; required unless --reproduce.")
 @click.option("--out", required=True, type=click.Path(file_okay=False),
@@ -90,13 +91,16 @@ def _net_options(values) -> dict:
                    "validation error differs by more than --tolerance.")
 @click.option("--tolerance", type=float, default=0.05, show_default=True,
               help="--reproduce: allowed relative difference of the validation error.")
+@click.option("--plugin", "plugins", multiple=True, metavar="FILE.py|MODULE",
+              help="Python file or module imported first; it may declare a learned model "
+                   "(imubench.estimators.learned.declarations). Repeatable; recorded for --resume and --reproduce.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
 @user_errors
 def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, loss, batch_size, lr, lr_schedule,
               weight_decay, grad_clip, device, seed, threads, val_fraction, val_trials, stride, windows_per_epoch,
               val_stride, seq_len, tbptt, warmup, init_from_reference, burn_in, sequences_per_epoch, synthetic, net,
-              malloc_tuning, resume, lr_find, export_to, reproduce_from, tolerance, quiet) -> None:
+              malloc_tuning, resume, lr_find, export_to, reproduce_from, tolerance, plugins, quiet) -> None:
     """Train Model A, B, C, the GRU or grucf on dataset trials; the best validation epoch is OUT/best.pt.
 
     Example: imubench train --model modelb --datasets broad:train,repoimu:train --epochs 50
@@ -125,7 +129,7 @@ def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, los
                           burn_in=burn_in,
                           sequences_per_epoch=sequences_per_epoch, synthetic=synthetic, net=_net_options(net),
                           resume=resume, progress=not quiet, lr_find=lr_find, malloc_tuning=malloc_tuning,
-                          command=shlex.join(command_line(ctx)))
+                          plugins=list(plugins), command=shlex.join(command_line(ctx)))
     except ValueError as exc:
         raise UsageError(str(exc)) from exc
     try:
@@ -144,11 +148,12 @@ def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, los
 
 
 def _reproduce(source: str, out: str, data_root: str | None, device: str | None, tolerance: float) -> None:
+    from ..estimators.learned.declarations import learned_model_names
     from ..estimators.learned.models import shipped_weights
     from ..training.reproduce import reproduce
 
-    path = shipped_weights(source.strip().lower()) if source.strip().lower() in ("modela", "modelb", "modelc", "gru",
-                                                                                  "grucf") else source
+    name = source.strip().lower()
+    path = shipped_weights(name) if name in learned_model_names() and shipped_weights(name).is_file() else source
     err_console.print(f"re-running the training recorded in {path} into {out}", highlight=False)
     r = reproduce(path, out, data_root=data_root, device=device,
                   log=lambda s: err_console.print(s, highlight=False, soft_wrap=True))

@@ -6,8 +6,9 @@ import json
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from typing import Any
 
+from ..core.plugins import load_plugins
+from ..estimators.learned.declarations import LearnedModel, learned_model
 from ..estimators.learned.losses import get_loss
-from ..estimators.learned.networks import NETWORKS
 
 __all__ = ["TrainConfig", "RESUMABLE_CHANGES"]
 
@@ -27,11 +28,11 @@ class TrainConfig:
     exclude: list[str] | None = None     # globs on trial keys "dataset/name" to leave out entirely
     epochs: int = 50
     loss: str = "qme"
-    batch_size: int | None = None        # windows (A/B/C) or sequences (GRU); None: 500 / 32
+    batch_size: int | None = None        # windows (A/B/C) or sequences (GRU); None: the model's (500 / 32)
     lr: float = 0.00156
     lr_schedule: str = "constant"        # "constant" (paper) or "cosine" (per epoch, to lr/100)
     weight_decay: float = 0.0
-    grad_clip: float | None = None       # max gradient norm; None: off for A/B/C, 1.0 for the GRU
+    grad_clip: float | None = None       # max gradient norm; None: the model's (off for A/B/C, 1.0 for the GRU)
     device: str = "cpu"
     seed: int = 0
     threads: int = 1
@@ -53,32 +54,37 @@ class TrainConfig:
     lr_find: bool = False
     command: str = ""                    # the command line that started the run (for the record)
     malloc_tuning: bool = True           # keep freed memory in the process (glibc mallopt); speed only, same numbers
+    plugins: list[str] = field(default_factory=list)   # files/modules imported first (they may declare the model)
 
     def __post_init__(self) -> None:
         self.model = self.model.strip().lower()
-        if self.model not in NETWORKS:
-            raise ValueError(f"unknown model '{self.model}'; models: {', '.join(NETWORKS)}")
+        if self.plugins:
+            self.plugins = load_plugins(self.plugins)     # resolved: absolute file paths, module names
+        learned_model(self.model)   # declared (ValueError listing the models otherwise)
         get_loss(self.loss)
         if self.lr_schedule not in ("constant", "cosine"):
             raise ValueError(f"lr_schedule must be 'constant' or 'cosine', got {self.lr_schedule!r}")
         if self.epochs < 1:
             raise ValueError("epochs must be >= 1")
-        if self.burn_in and (self.model != "grucf" or self.init_from_reference):
-            raise ValueError("burn_in is for grucf, and excludes init_from_reference")
+        if self.burn_in and (self.spec.advance is None or self.init_from_reference):
+            raise ValueError("burn_in is for grucf (a model declared with `advance`), and excludes init_from_reference")
+
+    @property
+    def spec(self) -> LearnedModel:
+        """The model's declaration (:mod:`~imubench.estimators.learned.declarations`)."""
+        return learned_model(self.model)
 
     @property
     def is_sequence(self) -> bool:
-        return self.model in ("gru", "grucf")
+        return self.spec.is_sequence
 
     @property
     def effective_batch_size(self) -> int:
-        return int(self.batch_size or (32 if self.is_sequence else 500))
+        return int(self.batch_size or self.spec.default_batch_size)
 
     @property
     def effective_grad_clip(self) -> float:
-        if self.grad_clip is None:
-            return 1.0 if self.is_sequence else 0.0
-        return float(self.grad_clip)
+        return self.spec.default_grad_clip if self.grad_clip is None else float(self.grad_clip)
 
     def fingerprint(self) -> str:
         """Hash of the settings a resumed run must share with the original. Fields at their default

@@ -12,6 +12,7 @@ import os
 from pathlib import Path
 
 from ..estimators.learned.checkpoint import read_checkpoint
+from ..estimators.learned.declarations import learned_model
 
 __all__ = ["read_curve", "checkpoint_point", "plot_learning_curves"]
 
@@ -34,7 +35,7 @@ def checkpoint_point(path: str | os.PathLike) -> tuple[int, float]:
     """``(examples seen up to the best epoch, validation error in degrees)`` of a checkpoint."""
     meta = read_checkpoint(path)["metadata"]
     tr = meta["training"]
-    if tr["model"] in ("gru", "grucf"):
+    if learned_model(tr["model"]).is_sequence:
         per_epoch = int(tr["sequences_per_epoch"]) * int(tr["seq_len"])
     else:
         per_epoch = int(tr["windows_per_epoch"])

@@ -18,7 +18,6 @@ import numpy as np
 import torch
 
 from ..core.errors import UsageError
-from ..estimators.learned import models
 from ..estimators.learned.losses import get_loss
 from .config import TrainConfig
 from .data import TrainingSet
@@ -96,7 +95,7 @@ class SequenceTask:
     def prefix_states(self, net: torch.nn.Module, starts: np.ndarray) -> list[np.ndarray]:
         """grucf state (float32 arrays, one row per start) after running ``net`` without gradient
         over its trial from the first sample up to, not including, each global index in ``starts``."""
-        p = self.data.p
+        p, advance = self.data.p, self.cfg.spec.advance_function()
         rows: list[list[np.ndarray] | None] = [None] * len(starts)
         with torch.no_grad():
             for t0 in np.unique(p.start[starts]):
@@ -108,7 +107,7 @@ class SequenceTask:
                 for j in mine:
                     s = int(starts[j])
                     if s > k:
-                        models.gatedcf_advance(net, p.acc[k:s], p.gyr[k:s], p.dt[k:s], state)
+                        advance(net, p.acc[k:s], p.gyr[k:s], p.dt[k:s], state)
                         k = s
                     rows[j] = [x.copy() for x in state]
         return [np.stack([r[i] for r in rows]).astype(np.float32) for i in range(len(rows[0]))]

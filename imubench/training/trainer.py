@@ -37,10 +37,7 @@ from .memory import tune_malloc
 from .outputs import Progress, RunFolder
 from .tasks import make_task
 
-__all__ = ["TrainConfig", "train", "ESTIMATORS"]
-
-ESTIMATORS = {"modela": models.ModelAEstimator, "modelb": models.ModelBEstimator, "modelc": models.ModelCEstimator,
-              "gru": models.GRUEstimator, "grucf": models.GatedCFEstimator}
+__all__ = ["TrainConfig", "train"]
 
 #: the sub-packages whose source a checkpoint's ``code_version`` hashes
 SOURCES = ("estimators/learned", "training")
@@ -48,9 +45,9 @@ SOURCES = ("estimators/learned", "training")
 
 def _validate(cfg: TrainConfig, net: torch.nn.Module, trials: list[Trial]) -> dict[str, float]:
     """Inclination RMSE (deg, eval_mask samples) per validation trial, by the estimator's own inference path."""
-    cls = ESTIMATORS[cfg.model]
-    params = {} if cfg.model == "grucf" else {"device": cfg.device}
-    if not cfg.is_sequence:
+    cls = cfg.spec.estimator_class()
+    params = {"device": cfg.device} if "device" in cls.param_spec else {}
+    if "stride" in cls.param_spec:
         params["stride"] = cfg.val_stride
     est = cls.from_network(net, **params)
     out = {t.key: float(evaluate(t, est.estimate(t))["inclination"]) for t in trials}

@@ -25,7 +25,8 @@ from typing import Any
 
 import torch
 
-from .networks import NETWORKS, build_network
+from .declarations import learned_model_names
+from .networks import build_network
 
 __all__ = ["CheckpointError", "save_checkpoint", "load_checkpoint", "read_checkpoint", "weights_digest",
            "FORMAT", "FORMAT_VERSION"]
@@ -70,7 +71,7 @@ def save_checkpoint(path: str | os.PathLike, net: torch.nn.Module, metadata: dic
     """
     path = Path(path)
     arch = getattr(net, "arch", "")
-    if arch not in NETWORKS:
+    if arch not in learned_model_names():
         raise CheckpointError(f"{path}: cannot save a network without a known architecture (got {arch!r})")
     sd = {k: v.detach().cpu().clone() for k, v in net.state_dict().items()}
     meta = dict(metadata)
@@ -135,8 +136,8 @@ def load_checkpoint(path: str | os.PathLike, expected_arch: str | None = None,
     arch, meta = obj.get("arch"), obj["metadata"]
     if expected_arch is not None and arch != expected_arch:
         raise CheckpointError(f"{path}: checkpoint is for architecture '{arch}', expected '{expected_arch}'")
-    if arch not in NETWORKS:
-        raise CheckpointError(f"{path}: unknown architecture '{arch}' (known: {', '.join(NETWORKS)})")
+    if arch not in learned_model_names():
+        raise CheckpointError(f"{path}: unknown architecture '{arch}' (known: {', '.join(learned_model_names())})")
     try:
         net = build_network(arch, **meta.get("config", {}))
     except (TypeError, ValueError) as exc:

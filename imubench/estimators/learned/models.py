@@ -41,7 +41,7 @@ YAW_FREE_REASON = ("yaw-free output (ZYX yaw set to 0 by construction, as in the
                    "of a rotation about a tilted axis is never followed, so total_aligned cannot be small")
 
 __all__ = ["ModelAEstimator", "ModelBEstimator", "ModelCEstimator", "GRUEstimator", "GatedCFEstimator",
-           "RIANNEstimator",
+           "RIANNEstimator", "WindowEstimator",
            "WEIGHTS_DIR", "shipped_weights", "resolve_device", "GRUStream", "TrialKeySet"]
 
 class TrialKeySet(frozenset):
@@ -133,8 +133,9 @@ class _LearnedBase(Estimator):
         return net
 
 
-class _WindowEstimator(_LearnedBase):
-    """A window network run over every sample: batched windows, strided, slerped in between."""
+class WindowEstimator(_LearnedBase):
+    """A window network run over every sample: batched windows, strided, slerped in between (the base
+    of Models A/B/C and of any window model a :class:`~.declarations.LearnedModel` declares: set ``arch``)."""
 
     #: the shipped weights (reduced widths, ~11 min of CPU training each; docs/learned.md) are far
     #: from the paper's accuracy: they fail the at-rest checks by several degrees
@@ -196,19 +197,19 @@ class _WindowEstimator(_LearnedBase):
         return interpolate_strided(targets, torch.cat(out).numpy(), n)
 
 
-class ModelAEstimator(_WindowEstimator):
+class ModelAEstimator(WindowEstimator):
     """Model A (CNN + BiLSTM; Golroudbari & Sabour 2023): yaw-free attitude from 100-sample windows."""
 
     arch = "modela"
 
 
-class ModelBEstimator(_WindowEstimator):
+class ModelBEstimator(WindowEstimator):
     """Model B (per-axis BiLSTMs; Golroudbari & Sabour 2023): yaw-free attitude from 100-sample windows."""
 
     arch = "modelb"
 
 
-class ModelCEstimator(_WindowEstimator):
+class ModelCEstimator(WindowEstimator):
     """Model C (CNNs + BiLSTM; Golroudbari & Sabour 2023): yaw-free attitude from 100-sample windows."""
 
     arch = "modelc"

@@ -23,8 +23,9 @@ from torch import nn
 
 from ...core.constants import NOMINAL_GRAVITY
 from . import tquat
+from .declarations import learned_model
 
-__all__ = ["ModelA", "ModelB", "ModelC", "RiannGRU", "GatedCF", "NETWORKS", "build_network", "GaussianNoise",
+__all__ = ["ModelA", "ModelB", "ModelC", "RiannGRU", "GatedCF", "WindowNet", "build_network", "GaussianNoise",
            "NORMALISATION"]
 
 #: Input scaling applied inside every network (part of each checkpoint's metadata).
@@ -398,12 +399,7 @@ class GatedCF(nn.Module):
         return tquat.normalize(tquat.remove_heading(qs)), (q, a_lp, h, bias, g_lp, s_lp, t_rest, t_mem)
 
 
-NETWORKS: dict[str, type[nn.Module]] = {cls.arch: cls for cls in (ModelA, ModelB, ModelC, RiannGRU, GatedCF)}
-
-
 def build_network(arch: str, **config: Any) -> nn.Module:
-    """A network by architecture name (``modela``, ``modelb``, ``modelc``, ``gru``, ``grucf``) and its config."""
-    key = arch.strip().lower()
-    if key not in NETWORKS:
-        raise ValueError(f"unknown architecture '{arch}'; architectures: {', '.join(NETWORKS)}")
-    return NETWORKS[key](**config)
+    """A network by declared architecture name (``modela``, ``modelb``, ``modelc``, ``gru``, ``grucf``, or one
+    declared by :func:`~.declarations.declare_learned_model`) and its config (over the declared defaults)."""
+    return learned_model(arch).build(**config)

@@ -6,7 +6,8 @@ import pytest
 import torch
 
 from imubench.core import quat as Q
-from imubench.estimators.learned.networks import NETWORKS, build_network
+from imubench.estimators.learned.declarations import learned_model_names
+from imubench.estimators.learned.networks import build_network
 
 WINDOW_ARCHS = ["modela", "modelb", "modelc"]
 
@@ -28,7 +29,7 @@ def test_window_net_output_unit_yawfree(arch, tiny):
     np.testing.assert_allclose(Q.heading(q), 0.0, atol=1e-5)
 
 
-@pytest.mark.parametrize("arch", sorted(NETWORKS))
+@pytest.mark.parametrize("arch", sorted(learned_model_names()))
 def test_gradient_reaches_every_parameter(arch, tiny):
     torch.manual_seed(0)
     net = build_network(arch, **tiny[arch]).train()
