@@ -1,6 +1,7 @@
-"""Previous code paths kept as benchmark baselines where the library no longer has them (issue 17):
-the EKF twin before the shared Joseph helper (dense 7 × 7 products of ``I − K H``), as it was at
-commit 07f1337. Never imported by the package; ``bench_speed`` times it against today's kernel."""
+"""Previous code paths kept as benchmark baselines where the library no longer has them: the EKF
+twin before the shared Joseph helper (dense 7 × 7 products of ``I − K H``), as it was at commit
+07f1337 (issue 17), and Model A's inference before its per-axis branch and three-pass Mish (commit
+8a0f940, issue 16). Never imported by the package; ``bench_speed`` times them against today's code."""
 from __future__ import annotations
 
 import math
@@ -241,3 +242,27 @@ def ekf_kernel_dense(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no 
                 out[p, k, 3] = x[3]
 
 
+def modela_before(est):
+    """A Model A estimator like ``est`` (same weights and parameters) whose network runs inference
+    as before: the grouped per-axis convolution over the whole (B, 6F, N) tensor and torch's Mish."""
+    import torch
+
+    from imubench.estimators.learned.networks import ModelA
+
+    class ModelABefore(ModelA):
+        def forward(self, acc, gyr, fs):
+            mish = torch.nn.functional.mish
+            a, g, f = self._inputs(acc, gyr, fs)
+            x = torch.cat([a, g], dim=-1)
+            c = self.pool_layer(mish(self.axis_conv(x.transpose(1, 2))))
+            c = self.fuse_noise(mish(self.fuse_conv(c)))
+            c = mish(self.fuse_dense.lin(c.transpose(1, 2))).flatten(1)
+            h, _ = self.bilstm(x)
+            h = mish(self.lstm_dense.lin(self.lstm_drop(h))).flatten(1)
+            q = self.out(torch.cat([c, mish(self.fs_dense[0](f)), h], dim=-1))
+            return self._head(q)
+
+    net = est._net()
+    before = ModelABefore(**net.config())
+    before.load_state_dict(net.state_dict())
+    return type(est).from_network(before.eval(), dict(est.metadata), **est.get_params())

@@ -1,6 +1,6 @@
 """Speed where users wait (issue 17): estimate() against its raw kernel, the lock-step grid kernels
 against the scalar loop over settings, the metric pass of a grid, the EKF against its previous
-dense kernel, and the window models' batch size; each lever against the code path it replaced."""
+dense kernel, the window models' batch size and Model A's inference; each lever against the code path it replaced."""
 from __future__ import annotations
 
 import numpy as np
@@ -10,7 +10,7 @@ from imubench.core import fastmetrics as FM
 from imubench.estimators import get_estimator
 from imubench.estimators.classical._common import initial_attitude, sample_periods
 
-from .baselines import ekf_kernel_dense
+from .baselines import ekf_kernel_dense, modela_before
 from .common import compare, data_root
 
 TITLE = "Speed levers: estimate() overhead, grid kernels, metric pass, EKF, window-model batch"
@@ -169,6 +169,48 @@ def window_batch(trials, repeats: int, quick: bool) -> list[dict]:
     return rows
 
 
+def modela_inference(trials, repeats: int, quick: bool) -> list[dict]:
+    """Model A's estimate() before (benchmarks/baselines.py: grouped convolution, torch's Mish) and now,
+    in alternation in one process: wall and CPU time (a loaded machine's wall time includes waiting)."""
+    import resource
+    import time
+
+    import torch
+    tr = trials[-1]
+    n = min(tr.n, 600 if quick else 5714)
+    c = slice(0, n)
+    tr = tr.replace(t=tr.t[c], gyr=tr.gyr[c], acc=tr.acc[c], mag=None, quat_ref=tr.quat_ref[c],
+                    eval_mask=tr.eval_mask[c])
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        now = get_estimator("modela", device="cpu")
+        cands = {"before": modela_before(now), "now": now}
+        wall: dict[str, list[float]] = {k: [] for k in cands}
+        cpu: dict[str, list[float]] = {k: [] for k in cands}
+        faults: dict[str, list[int]] = {k: [] for k in cands}
+        out = {k: est.estimate(tr) for k, est in cands.items()}       # warm-up
+        for _ in range(max(1, 2 * repeats - 1)):
+            for k, est in cands.items():
+                f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+                c0, t0 = time.process_time(), time.perf_counter()
+                est.estimate(tr)
+                wall[k].append(time.perf_counter() - t0)
+                cpu[k].append(time.process_time() - c0)
+                faults[k].append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)
+    finally:
+        torch.set_num_threads(threads)
+    med = {k: (float(np.median(wall[k])), float(np.median(cpu[k]))) for k in cands}
+    rounds = sorted(b / a for a, b in zip(wall["now"], wall["before"], strict=True))
+    return [{"estimator": "modela", "samples": n, "batch": now.batch_size, "runs": len(wall["now"]),
+             "before samples/s (wall)": n / med["before"][0], "now samples/s (wall)": n / med["now"][0],
+             "speed-up (wall)": med["before"][0] / med["now"][0],
+             "speed-up (CPU)": med["before"][1] / med["now"][1],
+             "speed-up (wall) per round, min-max": f"{rounds[0]:.2f}-{rounds[-1]:.2f}",
+             "page faults before / now": f"{np.median(faults['before']):.0f} / {np.median(faults['now']):.0f}",
+             "max |Δq|": float(np.max(np.abs(out["before"] - out["now"])))}]
+
+
 def tune_wall(repeats: int) -> list[dict]:
     """`imubench tune` as a user runs it (a new process: imports, data loading, numba's on-disk cache)."""
     import subprocess
@@ -202,6 +244,7 @@ def run(quick: bool = False) -> dict:
             metric_pass(trials, repeats),
         f"EKF twin against its previous dense kernel (benchmarks/baselines.py), {src}": ekf(trials, repeats),
         "Models A/B/C: windows per forward pass (stride 2, one torch thread)": window_batch(trials, repeats, quick),
+        "Model A: inference before and now (stride 2, one torch thread)": modela_inference(trials, repeats, quick),
     }
     if not quick:
         tables["`imubench tune`, 30 β × 24 BROAD trials, new process, warm numba cache"] = tune_wall(repeats)
@@ -218,6 +261,11 @@ def run(quick: bool = False) -> dict:
         "(H is zero in the bias columns); 6D bit-identical, 9D to 1e-14, filterpy twin to 1e-9 (tests).",
         "window models: 256 windows per forward pass instead of 2048 (the large batch's activations cost "
         "~10^5 minor page faults per call); identical output.",
+        "Model A: its per-axis branch runs axis by axis without gradient (six single-channel convolutions, each "
+        "with its Mish and pooling, instead of one grouped convolution whose (B, 6F, N) output is 6x Model C's "
+        "first layer) and Mish in three in-place passes (exp, log1p, tanh) instead of torch's fused kernel, "
+        "2x slower on this CPU; output within float32 rounding (max |Δq|); training keeps the grouped "
+        "convolution and torch's Mish (bit-identical weights).",
         "all ratios: medians of runs in alternation in one process; the machine was heavily loaded "
         "(load average 7-14 on 2 cores) when these numbers were taken, so absolute rates are far below an idle "
         "machine's and the ratios are noisy.",

@@ -152,3 +152,31 @@ def test_gatedcf_rest_bias_estimation_finds_gyro_bias():
     state = [x[0].double().numpy().copy() for x in net.initial_state(torch.tensor(trial.acc[:1]))]
     gatedcf_advance(net, trial.acc, gyr, trial.sensors().dt, state)
     assert np.abs(state[3]).max() < 1e-3
+
+
+def test_model_a_inference_path_matches_its_training_path(tiny):
+    """Without gradient Model A runs its per-axis branch axis by axis and Mish in three passes: the
+    same network to float32 rounding; with gradient (training) the grouped convolution and torch's Mish."""
+    from imubench.estimators.learned.checkpoint import load_checkpoint
+    from imubench.estimators.learned.models import shipped_weights
+    from imubench.estimators.learned.networks import Mish
+
+    x = torch.linspace(-30, 30, 200_001)
+    with torch.no_grad():
+        fast = Mish()(x)
+    assert torch.max(torch.abs(fast - torch.nn.functional.mish(x))) <= 1e-6
+    assert torch.equal(Mish()(x), torch.nn.functional.mish(x))                # with gradient: torch's op
+    torch.manual_seed(0)
+    nets = [build_network("modela", **dict(tiny["modela"], filters=5)).eval(),
+            load_checkpoint(shipped_weights("modela"))[0]]
+    for net in nets:
+        acc, gyr, _ = _window_batch(6, net.window)
+        fs = torch.tensor([50.0, 100.0, 200.0, 285.714, 100.0, 50.0])
+        train_path = net(acc, gyr, fs)
+        assert train_path.requires_grad
+        with torch.no_grad():
+            inference = net(acc, gyr, fs)
+            axis = net._axis_branch(torch.cat([acc, gyr], -1).transpose(1, 2))
+        grouped = net.pool_layer(torch.nn.functional.mish(net.axis_conv(torch.cat([acc, gyr], -1).transpose(1, 2))))
+        assert axis.shape == grouped.shape and torch.max(torch.abs(axis - grouped)) <= 1e-6
+        assert torch.max(torch.abs(inference - train_path.detach())) <= 1e-6
