@@ -7,6 +7,11 @@
 - :mod:`.trainer`: :func:`train`, the seeded, resumable loop.
 - :mod:`.outputs`: what a run writes (best/last checkpoints, CSV log, PNG curve) and shows.
 - :mod:`.lr_finder`: the learning-rate range test (Smith's cyclical-LR finder) with its plot.
+- :mod:`.memory`: glibc allocator tuning for CPU training (``--malloc-tuning``; speed only).
+- :mod:`.curves`: learning curves (validation error against examples seen) from logs and checkpoints.
+
+Which models exist, and each one's network, estimator, window or sequence training and default
+batch size and gradient clip, is declared in :mod:`imubench.estimators.learned.declarations`.
 """
 from __future__ import annotations
 
