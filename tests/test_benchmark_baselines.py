@@ -75,3 +75,21 @@ def test_joseph_helper_equals_the_dense_update(nz):
     _joseph_arrays(xs, Ps, K, H, nz, r, y, np.zeros((7, 4)), np.zeros((7, 7)))
     assert np.allclose(Ps, P_want, rtol=1e-13, atol=1e-13) and np.array_equal(Ps, Ps.T)
     assert np.allclose(xs, x_want, rtol=1e-14, atol=1e-15)
+
+
+def test_model_a_baseline_is_the_training_time_network():
+    """benchmarks.baselines.modela_before runs Model A as before (grouped convolution, torch's Mish):
+    exactly the network's training-time path, and the estimator's output to float32 rounding."""
+    pytest.importorskip("torch")
+    import torch
+
+    from benchmarks.baselines import modela_before
+
+    now = imubench.get_estimator("modela", device="cpu", stride=3)
+    before = modela_before(now)
+    assert before.get_params() == now.get_params()
+    g = torch.Generator().manual_seed(0)
+    acc, gyr, fs = torch.randn(4, 100, 3, generator=g), torch.randn(4, 100, 3, generator=g), torch.full((4,), 100.0)
+    assert torch.equal(before._net()(acc, gyr, fs), now._net()(acc, gyr, fs))     # with gradient: the same ops
+    tr = imubench.load_dataset("synthetic", trials="slow_rotation_100hz")[0]
+    assert np.max(np.abs(before.estimate(tr) - now.estimate(tr))) <= 1e-6

@@ -18,7 +18,6 @@ import numpy as np
 import torch
 
 from ..core.errors import UsageError
-from ..estimators.learned import models
 from ..estimators.learned.losses import get_loss
 from .config import TrainConfig
 from .data import TrainingSet
@@ -40,6 +39,11 @@ class WindowTask:
     @property
     def n_batches(self) -> int:
         return math.ceil(self.per_epoch / self.cfg.effective_batch_size)
+
+    @property
+    def seen_per_epoch(self) -> int:
+        """Training windows per epoch."""
+        return self.per_epoch
 
     def batches(self, rng: np.random.Generator, net: torch.nn.Module | None = None) -> Iterator:
         order = rng.permutation(len(self.targets))[: self.per_epoch]
@@ -71,6 +75,11 @@ class SequenceTask:
     def n_batches(self) -> int:
         return math.ceil(self.count / self.cfg.effective_batch_size)
 
+    @property
+    def seen_per_epoch(self) -> int:
+        """Training samples per epoch (sequences × seq_len, warm-up included)."""
+        return self.count * self.cfg.seq_len
+
     def batches(self, rng: np.random.Generator, net: torch.nn.Module | None = None) -> Iterator:
         """Batches ``(acc, gyr, dt, q, valid, state)`` of the epoch; ``state`` is None (the network's
         initial state) or, with ``burn_in``, the state ``net`` (as it is now) reaches before each sequence."""
@@ -86,7 +95,7 @@ class SequenceTask:
     def prefix_states(self, net: torch.nn.Module, starts: np.ndarray) -> list[np.ndarray]:
         """grucf state (float32 arrays, one row per start) after running ``net`` without gradient
         over its trial from the first sample up to, not including, each global index in ``starts``."""
-        p = self.data.p
+        p, advance = self.data.p, self.cfg.spec.advance_function()
         rows: list[list[np.ndarray] | None] = [None] * len(starts)
         with torch.no_grad():
             for t0 in np.unique(p.start[starts]):
@@ -98,7 +107,7 @@ class SequenceTask:
                 for j in mine:
                     s = int(starts[j])
                     if s > k:
-                        models.gatedcf_advance(net, p.acc[k:s], p.gyr[k:s], p.dt[k:s], state)
+                        advance(net, p.acc[k:s], p.gyr[k:s], p.dt[k:s], state)
                         k = s
                     rows[j] = [x.copy() for x in state]
         return [np.stack([r[i] for r in rows]).astype(np.float32) for i in range(len(rows[0]))]
