@@ -111,7 +111,8 @@ def report_cmd(run_dir, fmt, metric, estimators, trials, datasets, by, tags, gro
         html_path, output, fmt, quiet = output, None, "terminal", True
     if html_path:
         from ..report.html import write_html
-        write_html(run_dir, html_path, metric=metric, by=by)
+        write_html(run_dir, html_path, metric=metric, by=by, estimators=estimators, trials=trials, datasets=datasets,
+                   tags=tags, group_depth=group_depth)
         click.echo(f"html report: {html_path}")
     if quiet:
         pass

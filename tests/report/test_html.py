@@ -104,6 +104,28 @@ def test_report_is_self_contained(report):
     assert not re.search(r"""(src|href)=["']?(https?:|//)""", text)
 
 
+def test_report_html_follows_the_selection(leaky_run, tmp_path):
+    """`imubench report --html` shows only the rows --estimators/--trials/--datasets select, as the
+    terminal tables do; a selection that matches nothing is an error listing what the run has."""
+    run, df = leaky_run
+    out = tmp_path / "sel.html"
+    res = CliRunner().invoke(main, ["report", str(run), "--html", str(out), "-e", "gyro,acc", "-t", "slow_*",
+                                    "-d", "synthetic", "--no-plots"])
+    assert res.exit_code == 0, res.output
+    page = _parse(out.read_text())
+    [errors] = [t for t in page.tables if t["class"] == "errors"]
+    head, *rows = errors["rows"]
+    assert head == ["Trial", "gyro", "acc"]
+    trials = [r[0] for r in rows if r[0] not in ("look-ahead", "gains") and not r[0].startswith("Average")]
+    assert trials and all(t.startswith("slow_") for t in trials)
+    assert set(trials) == {t for t in df["trial"] if t.startswith("slow_")}
+    est = next(t for t in page.tables if t["class"] == "estimators")
+    assert [r[0] for r in est["rows"][1:]] == ["gyro", "acc"]
+    assert "madgwick" not in page.all_text.split("Failed jobs")[0]
+    res = CliRunner().invoke(main, ["report", str(run), "--html", str(out), "-e", "nosuch", "--no-plots"])
+    assert res.exit_code == 2 and "no estimator 'nosuch' in the run" in res.output
+
+
 def _chromium():
     for name in ("chromium", "chromium-browser", "google-chrome"):
         path = shutil.which(name)
