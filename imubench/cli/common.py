@@ -11,6 +11,7 @@ traceback; ``imubench --debug`` shows the traceback of usage errors too.
 from __future__ import annotations
 
 import functools
+import json
 import sys
 
 import click
@@ -73,6 +74,23 @@ CATALOG = click.option("--catalog", "catalogs", multiple=True, expose_value=Fals
                             "$IMUBENCH_CATALOG and ./imubench.toml; a later entry of a name wins. Repeatable.")
 
 
+def _dataset_options(ctx, param, value):
+    """click callback of ``--dataset-option``: ``("euroc.subtract_bias=true",)`` -> ``{"euroc": {...}}``."""
+    from ..runner.plan import parse_dataset_options
+    try:
+        return parse_dataset_options(value or ())
+    except UsageError as exc:
+        raise click.BadParameter(str(exc)) from exc
+
+
+#: ``--dataset-option NAME.KEY=VALUE`` (repeatable) on the commands that load trials
+DATASET_OPTION = click.option(
+    "--dataset-option", "dataset_options", multiple=True, callback=_dataset_options, metavar="DATASET.KEY=VALUE",
+    help="Change an adapter option of a dataset for this command, repeatable (e.g. euroc.subtract_bias=true, "
+         "sassari.segments=true; `imubench datasets info NAME` lists them). Recorded in the manifest; part of the "
+         "cache key.")
+
+
 def csv_list(ctx, param, value):
     """click callback: ``"a,b"`` -> ``["a", "b"]``."""
     if value is None:
@@ -91,8 +109,11 @@ def command_line(ctx: click.Context) -> list[str]:
                 parts.append(str(value))
             continue
         value = ctx.params.get(param.name)
-        if value is None or value == param.default or value is False or value == ():
+        if value is None or value == param.default or value is False or value == () or value == {}:
             continue
+        if isinstance(value, dict):   # --dataset-option, parsed by its callback: back to NAME.KEY=VALUE
+            value = [f"{name}.{k}={v if isinstance(v, str) else json.dumps(v)}"
+                     for name, opts in value.items() for k, v in opts.items()]
         flag = max(param.opts, key=len)
         if param.is_flag:
             parts.append(flag)

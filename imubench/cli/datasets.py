@@ -13,7 +13,7 @@ from ..datasets.table import FILLS, FORMATS
 from ..datasets.table_entry import add_table_entry
 from ..datasets.verify import verify_dataset
 from ..report.terminal import print_table
-from .common import CATALOG, EXIT_CHECK_FAILED, console, err_console, user_errors
+from .common import CATALOG, DATASET_OPTION, EXIT_CHECK_FAILED, console, err_console, user_errors
 
 DATA_ROOT = click.option("--data-root", type=click.Path(file_okay=False), default=None,
                          help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")
@@ -105,12 +105,19 @@ def info_cmd(name, data_root, trials, no_trials) -> None:
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
 @click.option("--all", "show_all", is_flag=True, help="Also list informational findings.")
 @click.option("--no-checksums", is_flag=True, help="Skip comparing files with the published sha256 values.")
+@DATASET_OPTION
 @user_errors
-def verify_cmd(name, data_root, trials, show_all, no_checksums) -> None:
+def verify_cmd(name, data_root, trials, show_all, no_checksums, dataset_options) -> None:
     """Load every trial and tabulate problems: reference NaN spans, time gaps, duplicates, gyro
     clipping, non-unit quaternions, reference/IMU disagreement, modified files.
     Exit code 1 if a trial cannot be loaded or a file differs from the published one."""
-    reports = verify_dataset(name, data_root, trials, checksums=not no_checksums)
+    from ..core.names import canonical_name
+    stray = sorted(set(dataset_options) - {canonical_name(name)})
+    if stray:
+        raise click.BadParameter(f"options for {', '.join(stray)}, but this verifies {name}",
+                                 param_hint="--dataset-option")
+    reports = verify_dataset(name, data_root, trials, checksums=not no_checksums,
+                             options=dataset_options.get(canonical_name(name)))
     table = Table(title=f"{name}: {len(reports)} trials")
     for col in ("trial", "status", "samples", "duration s", "problems"):
         table.add_column(col, overflow="fold")

@@ -16,6 +16,7 @@ from ..runner.api import RunInterrupted, run
 from ..runner.executors import EXECUTORS
 from .common import (
     CATALOG,
+    DATASET_OPTION,
     EXIT_JOBS_FAILED,
     command_line,
     console,
@@ -37,6 +38,7 @@ from .common import (
               help="Comma-separated dataset specs: NAME or NAME:SPLIT (e.g. broad:test).")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
 @CATALOG
+@DATASET_OPTION
 @click.option("--data-root", type=click.Path(file_okay=False), default=None,
               help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="Run directory (default results/<run-id>).")
@@ -62,8 +64,8 @@ from .common import (
               help="Write one JSON line per finished job.")
 @plugin_option
 @user_errors
-def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, executor, jobs, scheduler, no_cache,
-            save_estimates, timeout, resume, metric, quiet, log_path, plugins) -> None:
+def run_cmd(estimators, datasets, trials, dataset_options, data_root, out, set_, params_file, executor, jobs,
+            scheduler, no_cache, save_estimates, timeout, resume, metric, quiet, log_path, plugins) -> None:
     """Run every estimator on every selected trial and print the per-trial error table.
 
     Exit code 0 when all jobs succeeded, 3 when any job failed (the rest still ran); stopped
@@ -88,6 +90,7 @@ def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, exe
         df = run(estimators or [], datasets or [], trials=trials, data_root=data_root, params=params,
                  executor=executor, jobs=jobs, scheduler=scheduler, cache=not no_cache,
                  save_estimates=save_estimates, timeout=timeout, out=out, resume=resume, plugins=plugins,
+                 dataset_options=dataset_options,
                  command=command_line(click.get_current_context()), progress=on_progress, log=log,
                  notice=lambda msg: err_console.print(f"[yellow]note:[/] {msg}", highlight=False, soft_wrap=True))
     except RunInterrupted as exc:

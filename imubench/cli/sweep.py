@@ -16,6 +16,7 @@ from ..runner.store import atomic_write_text
 from ..sweep import sweep
 from .common import (
     CATALOG,
+    DATASET_OPTION,
     command_line,
     console,
     csv_list,
@@ -36,6 +37,7 @@ from .common import (
               help="Extra transform applied in every run, repeatable (e.g. gyro_noise=0.01).")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
 @CATALOG
+@DATASET_OPTION
 @click.option("--data-root", type=click.Path(file_okay=False), default=None,
               help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")
 @click.option("--set", "set_", multiple=True, metavar="EST.PARAM=VALUE",
@@ -55,16 +57,17 @@ from .common import (
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no table.")
 @plugin_option
 @user_errors
-def sweep_cmd(estimators, datasets, vary, base, trials, data_root, set_, params_file, metric, out, executor, jobs,
-              no_cache, timeout, resume, quiet, plugins) -> None:
+def sweep_cmd(estimators, datasets, vary, base, trials, dataset_options, data_root, set_, params_file, metric, out,
+              executor, jobs, no_cache, timeout, resume, quiet, plugins) -> None:
     """Re-run the benchmark over transformed copies of each trial; table and plot of error vs value."""
     params = run_params(params_file, set_, estimators)
     command = command_line(click.get_current_context())
     progress, on_progress = job_progress("imubench sweep", quiet)
     try:
         res = sweep(estimators, datasets, vary, metric=metric, base=list(base), out=out, trials=trials, params=params,
-                    data_root=data_root, executor=executor, jobs=jobs, cache=not no_cache, plugins=plugins,
-                    timeout=timeout, resume=resume, command=command, progress=on_progress)
+                    data_root=data_root, dataset_options=dataset_options, executor=executor, jobs=jobs,
+                    cache=not no_cache, plugins=plugins, timeout=timeout, resume=resume, command=command,
+                    progress=on_progress)
     except RunInterrupted as exc:
         _stop(progress)
         again = [c for c in command if c != "--resume" and c != str(resume)]

@@ -9,7 +9,7 @@ from rich.table import Table
 
 from ..core.metrics import METRICS
 from ..report.terminal import print_table
-from .common import CATALOG, console, csv_list, err_console, plugin_option, user_errors
+from .common import CATALOG, DATASET_OPTION, console, csv_list, err_console, plugin_option, user_errors
 
 
 def _fixed_params(estimator: str, items: tuple[str, ...]) -> dict:
@@ -53,6 +53,7 @@ def _table(title: str, rows: list[dict], metrics: tuple[str, ...], selected: str
               help="Parameter held fixed, repeatable (e.g. legacy_c=true).")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
 @CATALOG
+@DATASET_OPTION
 @click.option("--data-root", type=click.Path(file_okay=False), default=None,
               help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")
 @click.option("--save", "save_path", type=click.Path(dir_okay=False), default=None,
@@ -63,8 +64,8 @@ def _table(title: str, rows: list[dict], metrics: tuple[str, ...], selected: str
 @click.option("--quiet", "-q", is_flag=True, help="Only the summary table.")
 @plugin_option
 @user_errors
-def tune_cmd(estimator, estimator_alias, datasets, grid, metric, set_, trials, data_root, save_path, results_path,
-             quiet, plugins) -> None:
+def tune_cmd(estimator, estimator_alias, datasets, grid, metric, set_, trials, dataset_options, data_root, save_path,
+             results_path, quiet, plugins) -> None:
     """Evaluate a parameter grid on every trial and report four choices of gains, each per trial:
     (a) the defaults, (b) the best common setting (TAGP), (c) each trial's optimum (a lower
     bound) and (d) the leave-one-trial-out cross-validated setting."""
@@ -80,6 +81,7 @@ def tune_cmd(estimator, estimator_alias, datasets, grid, metric, set_, trials, d
     fixed = _fixed_params(estimator, set_)
     with console.status("tuning", spinner="dots") as status:
         res = tune(estimator, datasets, grid, metric=metric, fixed=fixed, data_root=data_root, trials=trials,
+                   dataset_options=dataset_options,
                    progress=lambda i, n, key: status.update(f"tuning {estimator}: trial {i}/{n} ({key})"))
     if not quiet:
         for s in STRATEGIES:

@@ -24,6 +24,7 @@ from ..core.trial import Trial
 __all__ = [
     "DatasetAdapter", "DataNotFoundError", "DatasetFormatError", "register_dataset", "get_dataset", "list_datasets",
     "load_dataset", "resolve_data_root", "parse_dataset_spec", "select_trials", "FINGERPRINT_SCHEME",
+    "check_dataset_options",
 ]
 
 ENTRY_POINT_GROUP = "imubench.datasets"
@@ -178,15 +179,51 @@ def dataset_class(name: str) -> type[DatasetAdapter]:
     return REGISTRY.get(adapter)
 
 
-def get_dataset(name: str, data_root: str | os.PathLike | None = None) -> DatasetAdapter:
-    """An adapter instance for a dataset name (registered, or an entry of a catalogue)."""
+def get_dataset(name: str, data_root: str | os.PathLike | None = None,
+                options: dict | None = None) -> DatasetAdapter:
+    """An adapter instance for a dataset name (registered, or an entry of a catalogue);
+    ``options`` change some of its adapter options (``--dataset-option``,
+    :func:`check_dataset_options`)."""
     from .config import dataset_entry
 
     cls = dataset_class(name)
     key = canonical_name(name)
     if cls.catalogue_only and not dataset_entry(key):
         raise UnknownNameError("dataset", name, list_datasets())
-    return cls(data_root=data_root) if key == cls.name else cls(data_root=data_root, name=key)
+    adapter = cls(data_root=data_root) if key == cls.name else cls(data_root=data_root, name=key)
+    if options:
+        check_dataset_options(adapter, options)
+        adapter = adapter.with_options(**options)
+    return adapter
+
+
+def _kind(value) -> str | None:
+    """"bool", "number" or "string" (the option kinds a type check compares), else None."""
+    if isinstance(value, bool):
+        return "bool"
+    if isinstance(value, (int, float)):
+        return "number"
+    return "string" if isinstance(value, str) else None
+
+
+def check_dataset_options(adapter: DatasetAdapter, options: dict) -> None:
+    """Raise :class:`~imubench.core.errors.UsageError` naming the valid keys (with their current
+    values) when ``options`` has a key the adapter does not know, or a value whose type differs
+    from the key's current value's (a bool for a bool, a number for a number, a string for a string)."""
+    from ..core.errors import UsageError
+
+    have = getattr(adapter, "options", None)
+    if not isinstance(have, dict) or not have or not hasattr(adapter, "with_options"):
+        raise UsageError(f"dataset '{adapter.name}' has no options (given: {', '.join(sorted(options))})")
+    valid = ", ".join(f"{k}={have[k]!r}" for k in sorted(have))
+    unknown = sorted(set(options) - set(have))
+    if unknown:
+        raise UsageError(f"dataset '{adapter.name}': unknown option(s) {', '.join(unknown)}; valid options "
+                         f"(current values): {valid}")
+    bad = [f"{k}: expected a {_kind(have[k])} like {have[k]!r}, got {v!r}" for k, v in options.items()
+           if _kind(have[k]) and _kind(v) != _kind(have[k])]
+    if bad:
+        raise UsageError(f"dataset '{adapter.name}': bad option value(s): {'; '.join(bad)}")
 
 
 def parse_dataset_spec(spec: str) -> tuple[str, str | None]:
@@ -195,7 +232,9 @@ def parse_dataset_spec(spec: str) -> tuple[str, str | None]:
     return canonical_name(name), (split.strip() or None)
 
 
-def load_dataset(spec: str, data_root: str | os.PathLike | None = None, trials: str | None = None) -> list[Trial]:
-    """All trials of a dataset spec (``name`` or ``name:split``), optionally filtered by a glob."""
+def load_dataset(spec: str, data_root: str | os.PathLike | None = None, trials: str | None = None,
+                 options: dict | None = None) -> list[Trial]:
+    """All trials of a dataset spec (``name`` or ``name:split``), optionally filtered by a glob,
+    with some adapter ``options`` changed (see :func:`get_dataset`)."""
     name, split = parse_dataset_spec(spec)
-    return get_dataset(name, data_root).load(split, trials)
+    return get_dataset(name, data_root, options).load(split, trials)

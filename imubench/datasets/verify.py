@@ -196,9 +196,10 @@ def verify_trial(trial: Trial) -> list[Problem]:
 
 
 def verify_dataset(name: str, data_root: str | os.PathLike | None = None, pattern: str | None = None,
-                   checksums: bool = True) -> list[TrialReport]:
-    """Load every trial of dataset ``name`` (matching glob ``pattern``) and report its problems."""
-    adapter = get_dataset(name, data_root)
+                   checksums: bool = True, options: dict | None = None) -> list[TrialReport]:
+    """Load every trial of dataset ``name`` (matching glob ``pattern``; adapter ``options``
+    changed, see :func:`~imubench.datasets.base.get_dataset`) and report its problems."""
+    adapter = get_dataset(name, data_root, options)
     reports = []
     for tname in adapter.trials(None, pattern):
         rep = TrialReport(name=tname, loaded=False)

@@ -117,6 +117,8 @@ class RunConfig:
     #: classes of estimator instances given to :func:`run`: name -> ``"module:Qualname"``
     classes: dict[str, str] = field(default_factory=dict)
     catalogs: list[str] = field(default_factory=list)  # the dataset catalogues beyond the built-in one
+    #: adapter options changed for this run, by dataset (``--dataset-option NAME.KEY=VALUE``)
+    dataset_options: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
@@ -149,9 +151,9 @@ def _fingerprints(jobs: list[Job]) -> dict[str, str]:
         ref = job.trial
         if ref.key in out:
             continue
-        akey = (ref.dataset, ref.data_root)
-        if akey not in adapters:
-            adapters[akey] = get_dataset(ref.dataset, ref.data_root)
+        akey = (ref.dataset, ref.data_root, ref.options)
+        if akey not in adapters:   # the options are part of the fingerprint (CatalogAdapter.fingerprint)
+            adapters[akey] = get_dataset(ref.dataset, ref.data_root, dict(ref.options))
         try:
             base = adapters[akey].fingerprint(ref.name)
         except Exception:  # noqa: BLE001 - the worker reports the loading error for this trial
@@ -219,7 +221,8 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
 def _run_config(config: RunConfig, out, results_dir, command, progress, log, resumed,
                 notice) -> pd.DataFrame:
     jobs = plan_jobs(config.estimators, config.datasets, config.trials, config.data_root, config.params,
-                     config.timeout, config.save_estimates, [tuple(c) for c in config.transforms] or None)
+                     config.timeout, config.save_estimates, [tuple(c) for c in config.transforms] or None,
+                     config.dataset_options)
     if not jobs:
         raise UsageError(f"no trials selected: datasets {config.datasets}, trials {config.trials!r}")
     run_dir = Path(out) if out else Path(results_dir) / _run_id(config)
@@ -436,7 +439,8 @@ def run(estimators: list[str | Estimator] | str, datasets: list[str] | str, tria
         cache_dir: str | None = None, save_estimates: bool = False, timeout: float | None = None,
         out: str | Path | None = None, results_dir: str | Path = "results", resume: str | Path | None = None,
         transforms: list[list[str]] | None = None, plugins: list[str] | None = None,
-        catalogs: list[str] | None = None, **kwargs: Any) -> pd.DataFrame:
+        catalogs: list[str] | None = None, dataset_options: dict[str, dict[str, Any]] | None = None,
+        **kwargs: Any) -> pd.DataFrame:
     """Run every estimator on every selected trial; one metrics row per job.
 
     ``estimators``: registered names or labelled variants (``"madgwick,madgwick@tuned"`` or a
@@ -446,7 +450,9 @@ def run(estimators: list[str | Estimator] | str, datasets: list[str] | str, tria
     ``resume``: a run directory to finish (its manifest's configuration is reused, its plugins
     imported; finished jobs come from the cache). ``transforms``: chains of trial transforms
     (``[["rate=50"], ["rate=100"]]``), each trial runs once per chain. ``plugins``: files or
-    modules to import first (plus ``$IMUBENCH_PLUGINS``). The run directory is in
+    modules to import first (plus ``$IMUBENCH_PLUGINS``). ``dataset_options``: adapter options by
+    dataset, ``{"euroc": {"subtract_bias": True}}`` (recorded in the manifest; they change the
+    trials' fingerprints, so the cache keys). The run directory is in
     ``df.attrs["run_dir"]``. Instances of classes a worker process cannot import (defined in an
     interactive session or a function) run in this process (a warning says so).
     ``executor`` (default ``"process"``), ``jobs`` and ``scheduler`` given with ``resume``
@@ -476,7 +482,8 @@ def run(estimators: list[str | Estimator] | str, datasets: list[str] | str, tria
         scheduler=scheduler,
         cache=cache, cache_dir=_absolute(cache_dir), save_estimates=save_estimates,
         timeout=timeout, transforms=[list(c) for c in transforms or []], plugins=plugin_list, classes=classes,
-        catalogs=[str(Path(c).resolve()) for c in catalogs] if catalogs is not None else user_catalog_paths())
+        catalogs=[str(Path(c).resolve()) for c in catalogs] if catalogs is not None else user_catalog_paths(),
+        dataset_options={k: dict(v) for k, v in (dataset_options or {}).items()})
     return run_config(config, out=_absolute(out), results_dir=Path(results_dir).resolve(), **kwargs)
 
 

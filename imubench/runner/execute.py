@@ -50,15 +50,16 @@ def load_trial(ref: TrialRef) -> Trial:
     """Load a trial in this worker (a small LRU cache keeps the last few), its physical data
     checks in ``meta["data_checks"]`` (:func:`~imubench.datasets.consistency.annotate`)."""
     cat = entry_catalog(ref.dataset)  # one name may be a different dataset in another catalogue
-    key = (ref.dataset, ref.name, ref.data_root, ref.transforms, str(cat.path) if cat else None)
+    key = (ref.dataset, ref.name, ref.data_root, ref.transforms, ref.options, str(cat.path) if cat else None)
     if key in _TRIALS:
         _TRIALS.move_to_end(key)
         return _TRIALS[key]
     if ref.transforms:
         from ..transforms import apply_transforms
-        trial = apply_transforms(load_trial(TrialRef(ref.dataset, ref.name, ref.data_root)), ref.transforms)
+        trial = apply_transforms(load_trial(TrialRef(ref.dataset, ref.name, ref.data_root, options=ref.options)),
+                                 ref.transforms)
     else:
-        trial = annotate(get_dataset(ref.dataset, ref.data_root).load_trial(ref.name))
+        trial = annotate(get_dataset(ref.dataset, ref.data_root, dict(ref.options)).load_trial(ref.name))
     _TRIALS[key] = trial
     while len(_TRIALS) > _MAX_TRIALS:
         _TRIALS.popitem(last=False)

@@ -14,7 +14,7 @@ from ..estimators.base import estimator_class
 
 __all__ = ["EstimatorSpec", "TrialRef", "Job", "parse_estimator_list", "parse_set_options", "plan_jobs",
            "params_label", "split_label", "canonical_label", "merge_params", "expand_estimators", "LABEL_SEP",
-           "validate_settings"]
+           "validate_settings", "parse_dataset_options"]
 
 
 LABEL_SEP = "@"
@@ -84,6 +84,8 @@ class TrialRef:
     name: str
     data_root: str | None = None
     transforms: tuple[str, ...] = ()
+    #: adapter options changed for this run (``--dataset-option``), sorted ``(key, value)`` pairs
+    options: tuple[tuple[str, Any], ...] = ()
 
     @property
     def base_key(self) -> str:
@@ -145,6 +147,24 @@ def parse_set_options(options: tuple[str, ...] | list[str]) -> dict[str, dict[st
         if not (eq and dot and est.strip() and param.strip()):
             raise UsageError(f"--set expects ESTIMATOR.PARAM=VALUE (or LABEL.PARAM=VALUE), got {opt!r}")
         out.setdefault(canonical_label(est), {})[param.strip()] = _parse_value(rhs)
+    return out
+
+
+def parse_dataset_options(options: tuple[str, ...] | list[str]) -> dict[str, dict[str, Any]]:
+    """``["euroc.subtract_bias=true", "sassari.segments=true"]`` ->
+    ``{"euroc": {"subtract_bias": True}, "sassari": {"segments": True}}`` (``--dataset-option``;
+    values as for ``--set``)."""
+    out: dict[str, dict[str, Any]] = {}
+    for opt in options:
+        lhs, eq, rhs = opt.partition("=")
+        name, dot, key = lhs.partition(".")
+        if not (eq and dot and name.strip() and key.strip()):
+            raise UsageError(f"--dataset-option expects DATASET.KEY=VALUE (e.g. euroc.subtract_bias=true), got {opt!r}")
+        value = _parse_value(rhs)
+        if isinstance(value, (list, dict)):
+            raise UsageError(f"--dataset-option {lhs}: a value is true/false, a number or a string, got {rhs!r} "
+                             "(structured options belong in a catalogue entry)")
+        out.setdefault(canonical_name(name.strip()), {})[key.strip()] = value
     return out
 
 
@@ -227,23 +247,33 @@ def validate_settings(estimators: list[str | EstimatorSpec],
 def plan_jobs(estimators: list[str | EstimatorSpec], datasets: list[str], trials: str | None = None,
               data_root: str | None = None, params: dict[str, dict[str, Any]] | None = None,
               timeout_s: float | None = None, save_estimates: bool = False,
-              transforms: list[tuple[str, ...]] | None = None) -> list[Job]:
+              transforms: list[tuple[str, ...]] | None = None,
+              dataset_options: dict[str, dict[str, Any]] | None = None) -> list[Job]:
     """Expand estimators and dataset specs (``name`` or ``name:split``, ``trials`` glob) into jobs.
 
     Ordered trial-major, so a worker that runs one trial's jobs loads it once. Unknown names
     raise :class:`~imubench.core.names.UnknownNameError` before anything runs. ``transforms``:
     a list of transform chains (see :mod:`imubench.transforms`); every trial is run once
-    per chain (``()`` = the recording as it is).
+    per chain (``()`` = the recording as it is). ``dataset_options``: adapter options by
+    dataset name (``{"euroc": {"subtract_bias": True}}``), checked here; options for a dataset
+    not in the run are an error.
     """
     params = validate_settings(estimators, {canonical_label(k): v for k, v in (params or {}).items()})
     specs = expand_estimators(estimators, params)
     refs: list[TrialRef] = []
     root = str(data_root) if data_root else None
+    options = {canonical_name(k): v for k, v in (dataset_options or {}).items()}
+    names_in_run = {parse_dataset_spec(ds)[0] for ds in datasets}
+    stray = sorted(set(options) - names_in_run)
+    if stray:
+        raise UsageError(f"dataset options given for dataset(s) not in the run: {', '.join(stray)} "
+                         f"(datasets: {', '.join(sorted(names_in_run)) or 'none'})")
     for ds in datasets:
         name, split = parse_dataset_spec(ds)
-        adapter = get_dataset(name, data_root)
+        adapter = get_dataset(name, data_root, options.get(name))
         names = adapter.trials(split, trials)
-        refs.extend(TrialRef(name, n, root) for n in names)
+        opts = tuple(sorted(options.get(name, {}).items()))
+        refs.extend(TrialRef(name, n, root, options=opts) for n in names)
     seen: set[str] = set()
     unique = [r for r in refs if not (r.key in seen or seen.add(r.key))]
     chains = [tuple(c) for c in transforms] if transforms else [()]
@@ -252,5 +282,5 @@ def plan_jobs(estimators: list[str | EstimatorSpec], datasets: list[str], trials
         for chain in chains:
             for spec in chain:
                 parse_transform(spec)  # fail on a bad spec before anything runs
-    return [Job(s, TrialRef(r.dataset, r.name, r.data_root, c), timeout_s, save_estimates)
+    return [Job(s, TrialRef(r.dataset, r.name, r.data_root, c, r.options), timeout_s, save_estimates)
             for c in chains for r in unique for s in specs]
