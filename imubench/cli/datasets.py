@@ -175,7 +175,8 @@ def fetch_cmd(name, data_root, urls, shas, strip, no_progress) -> None:
 @click.option("--mag", metavar="X,Y,Z:UNIT", help="Magnetometer columns and unit: uT, nT, G or au.")
 @click.option("--quat", metavar="A,B,C,D:ORDER:DIRECTION:FRAME",
               help="Reference quaternion columns; ORDER wxyz|xyzw, DIRECTION sensor_to_earth|earth_to_sensor, "
-                   "FRAME ENU|NED (defaults: wxyz, sensor_to_earth, ENU).")
+                   "FRAME ENU|NED|z-up|z-down (z-up/z-down: a vertical axis, arbitrary heading, as a "
+                   "motion-capture room; defaults: wxyz, sensor_to_earth, ENU).")
 @click.option("--mask", metavar="COL", help="Column whose nonzero rows are scored (default: all rows).")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default=None,
               help="File format (default: from the suffix).")

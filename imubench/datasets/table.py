@@ -19,7 +19,8 @@ entry instead of code (see docs/your-data.md)::
 Formats: csv, tsv (a header row names the columns), parquet, hdf5 (columns = dataset paths),
 mat (variables), npz (arrays); for the last three ``columns`` may name one (N, 3) array
 ((N, 4) for ``quat``). Units are converted to the trial's: s, m/s², rad/s, µT. The reference
-becomes ``w, x, y, z``, sensor -> ENU; a row with an empty or NaN reference cell is a gap (not
+becomes ``w, x, y, z``, sensor -> ENU (``frame = "z-up"``/``"z-down"``: sensor -> a z-up frame
+of arbitrary heading, heading metrics n/a); a row with an empty or NaN reference cell is a gap (not
 scored). Without ``quat`` the trial has no reference (sensor checks only, scores n/a).
 """
 from __future__ import annotations
@@ -55,9 +56,15 @@ UNITS: dict[str, dict[str, float]] = {
 }
 ORDERS = ("wxyz", "xyzw")
 DIRECTIONS = ("sensor_to_earth", "earth_to_sensor")
-FRAMES = ("ENU", "NED")
+#: the reference's world frame: ENU and NED have a real north (heading scored); ``z-up`` and
+#: ``z-down`` are a vertical axis with an arbitrary heading (a motion-capture room's world frame):
+#: inclination and heading-aligned metrics are scored, heading metrics are n/a
+FRAMES = ("ENU", "NED", "z-up", "z-down")
+#: frames whose heading is arbitrary -> the trial's ``ref_frame``
+ARBITRARY_HEADING = {"z-up": "z-up, arbitrary heading", "z-down": "z-up, arbitrary heading"}
 FILLS = ("error", "drop")
-#: sensor -> ENU from sensor -> NED: 180° about (x + y)/√2 (x_ENU = y_NED, y_ENU = x_NED, z_ENU = -z_NED)
+#: sensor -> ENU from sensor -> NED: 180° about (x + y)/√2 (x_ENU = y_NED, y_ENU = x_NED, z_ENU = -z_NED);
+#: the same turn makes a z-down world frame z-up (its heading stays arbitrary)
 Q_ENU_NED = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0])
 
 
@@ -309,6 +316,7 @@ class TableDataset(CatalogAdapter):
         gyr = cols["gyr"] * UNITS["gyr"][o["gyr"]["unit"]] @ M.T
         mag = cols["mag"] * UNITS["mag"][o["mag"]["unit"]] @ M.T if "mag" in cols else None
         q, ref = self._reference(path, cols.get("quat"), n, first)
+        frame = (o["quat"] or {}).get("frame", "ENU")
         mask = np.ones(n, bool)
         if "mask" in cols:
             m = cols["mask"][:, 0]
@@ -316,10 +324,13 @@ class TableDataset(CatalogAdapter):
         meta = {**self.base_meta(name, [path]), "format": self.format_of(path), "time": meta_time,
                 "reference": ref, "cleanup": cleanup}
         return Trial(dataset=self.name, name=name, t=t, fs=fs, gyr=gyr, acc=acc, mag=mag, quat_ref=q,
-                     ref_frame="ENU", heading_valid=o["quat"] is not None, eval_mask=mask, source=str(path), meta=meta)
+                     ref_frame=ARBITRARY_HEADING.get(frame, "ENU"),
+                     heading_valid=o["quat"] is not None and frame not in ARBITRARY_HEADING, eval_mask=mask,
+                     source=str(path), meta=meta)
 
     def _reference(self, path: Path, raw: np.ndarray | None, n: int, first: int) -> tuple[np.ndarray, dict[str, Any]]:
-        """The reference as ``w, x, y, z`` sensor -> ENU (NaN rows in gaps), and its record."""
+        """The reference as ``w, x, y, z`` sensor -> ENU, or sensor -> a z-up frame of arbitrary
+        heading for ``frame = "z-up"``/``"z-down"`` (NaN rows in gaps), and its record."""
         if raw is None:
             return np.full((n, 4), np.nan), {"source": "none (no quat columns): sensor checks only, scores n/a"}
         spec = self.options["quat"]
@@ -328,7 +339,7 @@ class TableDataset(CatalogAdapter):
         q, rec = reference_quaternions(path, "quat", q, row_offset=first)
         if spec.get("direction", "sensor_to_earth") == "earth_to_sensor":
             q = Q.conj(q)
-        if spec.get("frame", "ENU") == "NED":
+        if spec.get("frame", "ENU") in ("NED", "z-down"):
             q = Q.mul(np.broadcast_to(Q_ENU_NED, q.shape), q)
         how = ", ".join((spec.get("order", "wxyz"), spec.get("direction", "sensor_to_earth"), spec.get("frame", "ENU")))
         return q, {"source": f"columns {', '.join(self._columns('quat'))} ({how})", **rec}

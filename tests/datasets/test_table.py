@@ -158,6 +158,35 @@ def test_reference_earth_to_sensor_in_ned_is_turned_into_sensor_to_enu(tmp_path,
     assert np.min(np.sum(up * acc, axis=1)) > 0.99
 
 
+@pytest.mark.parametrize("frame", ["z-up", "z-down"])
+def test_mocap_reference_of_arbitrary_heading_is_scored_heading_aligned(tmp_path, trial, frame):
+    """A motion-capture world frame whose vertical is z (up, or down) and whose x points anywhere
+    (here 73° from east): ``frame = "z-up"``/``"z-down"`` keeps the tilt and marks the heading
+    arbitrary, so inclination and total_aligned score as with the ENU reference and heading is n/a."""
+    from imubench import evaluate
+    from imubench.estimators import get_estimator
+    turn = np.array([np.cos(np.radians(73) / 2), 0.0, 0.0, np.sin(np.radians(73) / 2)])   # world x 73° off east
+    q_world = Q.mul(np.broadcast_to(Q.conj(turn), trial.quat_ref.shape), trial.quat_ref)
+    if frame == "z-down":                                                # 180° about the world's x: z down
+        q_world = Q.mul(np.broadcast_to(np.array([0.0, 1.0, 0.0, 0.0]), q_world.shape), q_world)
+    df = T.trial_frame(trial)
+    for i, c in enumerate("wxyz"):
+        df[f"q{c}"] = q_world[:, i]
+    df.to_csv(tmp_path / "rec" / "walk.csv", index=False)
+    catalogue(tmp_path, T.CSV_OPTIONS.replace('frame = "ENU"', f'frame = "{frame}"'))
+    got = get_dataset("mine").load_trial("walk")
+    assert got.ref_frame == "z-up, arbitrary heading" and not got.heading_valid
+    assert got.meta["reference"]["source"].endswith(f"(xyzw, sensor_to_earth, {frame})")
+    tilt = lambda q: Q.rotate(Q.conj(q), np.array([0.0, 0.0, 1.0]))   # the vertical in the sensor frame
+    np.testing.assert_allclose(tilt(got.quat_ref), tilt(trial.quat_ref), atol=1e-6)
+    est = get_estimator("vqf9d")
+    q = est.estimate(got)
+    mine, enu = evaluate(got, q, estimator=est), evaluate(trial, q, estimator=est)
+    assert mine["inclination"] == pytest.approx(enu["inclination"], abs=1e-4)
+    assert mine["total_aligned"] == pytest.approx(enu["total_aligned"], abs=1e-3)
+    assert mine["heading"] is None and mine["total"] is None and enu["total"] is not None
+
+
 def test_axes_remap_rotates_the_sensors_into_the_reference_frame(tmp_path, trial):
     """A sensor mounted with x and y swapped and z down: ``axes = ["y", "x", "-z"]`` undoes it."""
     df = T.trial_frame(trial)
