@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import table_files as T
+import table_files
 from click.testing import CliRunner
 
 from imubench.cli import main
@@ -38,12 +38,12 @@ def isolated(tmp_path, monkeypatch):
 
 @pytest.fixture(scope="module")
 def trial():
-    return T.synthetic_trial(600)
+    return table_files.synthetic_trial(600)
 
 
 def recording(folder: Path, trial, name: str = "walk") -> Path:
     folder.mkdir(parents=True, exist_ok=True)
-    T.trial_frame(trial).to_csv(folder / f"{name}.csv", index=False)
+    table_files.trial_frame(trial).to_csv(folder / f"{name}.csv", index=False)
     return folder / f"{name}.csv"
 
 
@@ -116,10 +116,10 @@ def test_a_built_wheel_carries_the_catalogue_and_reads_it(tmp_path):
 def test_order_builtin_env_local_then_option_later_wins(tmp_path, isolated, monkeypatch, trial):
     a, b, opt = tmp_path / "a.toml", tmp_path / "b.toml", tmp_path / "opt.toml"
     for p, folder in ((a, "ra"), (b, "rb"), (opt, "ro")):
-        T.write_catalogue(p, "mine", folder, T.CSV_OPTIONS)
+        table_files.write_catalogue(p, "mine", folder, table_files.CSV_OPTIONS)
         recording(tmp_path / folder, trial, f"from_{folder}")
     (tmp_path / "rb" / "only_b.csv").write_text((tmp_path / "rb" / "from_rb.csv").read_text())
-    T.write_catalogue(isolated / "imubench.toml", "local", "rl", T.CSV_OPTIONS)
+    table_files.write_catalogue(isolated / "imubench.toml", "local", "rl", table_files.CSV_OPTIONS)
     recording(isolated / "rl", trial)
     monkeypatch.setenv("IMUBENCH_CATALOG", os.pathsep.join([str(a), str(b)]))
     assert get_dataset("mine").trial_names() == ["from_rb", "only_b"]       # b after a
@@ -127,7 +127,7 @@ def test_order_builtin_env_local_then_option_later_wins(tmp_path, isolated, monk
     assert [c.origin for c in config.catalogs()] == ["built-in", "$IMUBENCH_CATALOG", "$IMUBENCH_CATALOG",
                                                 "./imubench.toml"]
     # a local entry overrides the environment's, --catalog overrides both
-    T.write_catalogue(isolated / "imubench.toml", "mine", "../ra", T.CSV_OPTIONS)
+    table_files.write_catalogue(isolated / "imubench.toml", "mine", "../ra", table_files.CSV_OPTIONS)
     assert get_dataset("mine").trial_names() == ["from_ra"]
     config.use_catalogs([opt])
     assert get_dataset("mine").trial_names() == ["from_ro"]
@@ -181,9 +181,9 @@ def test_legacy_datasets_toml_variable_still_replaces_the_builtin(tmp_path, monk
 
 # -- the command line ------------------------------------------------------------------------------------------
 def test_list_says_where_each_entry_comes_from(tmp_path, isolated, trial):
-    T.write_catalogue(isolated / "imubench.toml", "local", "rec", T.CSV_OPTIONS)
+    table_files.write_catalogue(isolated / "imubench.toml", "local", "rec", table_files.CSV_OPTIONS)
     recording(isolated / "rec", trial)
-    other = T.write_catalogue(tmp_path / "other.toml", "synthetic", "x", T.CSV_OPTIONS)
+    other = table_files.write_catalogue(tmp_path / "other.toml", "synthetic", "x", table_files.CSV_OPTIONS)
     res = CliRunner().invoke(main, ["datasets", "list", "--catalog", str(other)], env=WIDER)
     assert res.exit_code == 0, res.output
     rows = listing(res.output)
@@ -216,7 +216,7 @@ def test_datasets_add_writes_the_entry_then_verify_run_and_resume_from_elsewhere
     import tomllib
     entry = tomllib.loads((isolated / "imubench.toml").read_text())["datasets"]["mine"]
     assert entry["adapter"] == "table" and entry["path"] == "recordings"
-    assert entry["options"] == tomllib.loads(f"[o]\n{T.CSV_OPTIONS}")["o"]
+    assert entry["options"] == tomllib.loads(f"[o]\n{table_files.CSV_OPTIONS}")["o"]
     again = CliRunner().invoke(main, args, env=WIDE)
     assert again.exit_code == 2 and "already has [datasets.mine]" in again.output
     res = CliRunner().invoke(main, ["datasets", "verify", "mine"], env=WIDE)
@@ -263,7 +263,7 @@ def test_datasets_add_checks_before_writing(tmp_path, isolated, trial):
 
 
 def test_plot_reads_the_trial_through_the_runs_catalogue(tmp_path, isolated, trial):
-    cat = T.write_catalogue(tmp_path / "cat.toml", "mine", "rec", T.CSV_OPTIONS)
+    cat = table_files.write_catalogue(tmp_path / "cat.toml", "mine", "rec", table_files.CSV_OPTIONS)
     recording(tmp_path / "rec", trial)
     run_dir = tmp_path / "run"
     res = CliRunner().invoke(main, ["run", "-e", "madgwick", "-d", "mine", "--catalog", str(cat), "--out",
@@ -277,7 +277,7 @@ def test_plot_reads_the_trial_through_the_runs_catalogue(tmp_path, isolated, tri
 
 
 def test_a_missing_folder_names_the_catalogue_that_says_where(tmp_path):
-    cat = T.write_catalogue(tmp_path / "c.toml", "mine", "gone", T.CSV_OPTIONS)
+    cat = table_files.write_catalogue(tmp_path / "c.toml", "mine", "gone", table_files.CSV_OPTIONS)
     config.use_catalogs([cat])
     from imubench.datasets import DataNotFoundError
     with pytest.raises(DataNotFoundError, match=rf"dataset 'mine': folder not found: {tmp_path}/gone "

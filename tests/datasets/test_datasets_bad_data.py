@@ -9,7 +9,7 @@ them are in docs/datasets.md).
 import json
 import re
 
-import bad_data as B
+import bad_data
 import numpy as np
 import pandas as pd
 import pytest
@@ -48,7 +48,7 @@ def source(request):
 
 
 def _make(tmp_path, dataset, case, source):
-    (B.broad_copy if dataset == "broad" else B.repoimu_copy)(tmp_path, case, source)
+    (bad_data.broad_copy if dataset == "broad" else bad_data.repoimu_copy)(tmp_path, case, source)
 
 
 def _squeeze(text: str) -> str:
@@ -95,8 +95,8 @@ def test_bad_data_matrix_run_fails_the_job_or_prints_the_warning(tmp_path, datas
         assert res.exit_code == 0, out
         assert (df["status"] == "ok").all()
         rep = CliRunner().invoke(main, ["report", str(run_dir), "--format", "markdown", "--no-plots"])
-        assert rep.exit_code == 0 and f"data warning, {B.BROAD_STEM if dataset == 'broad' else B.REPO_NAME}: " \
-            f"{check}" in rep.output
+        stem = bad_data.BROAD_STEM if dataset == "broad" else bad_data.REPO_NAME
+        assert rep.exit_code == 0 and f"data warning, {stem}: {check}" in rep.output
 
 
 def test_good_copies_raise_no_alarm_and_run_clean(tmp_path, source):
@@ -110,7 +110,7 @@ def test_good_copies_raise_no_alarm_and_run_clean(tmp_path, source):
 
 
 def test_a_flat_magnetometer_fails_only_9d_jobs(tmp_path):
-    path = B.broad_copy(tmp_path, "good")
+    path = bad_data.broad_copy(tmp_path, "good")
     import h5py
     with h5py.File(path, "r+") as f:
         mag = f["imu_mag"][()]
@@ -124,16 +124,16 @@ def test_a_flat_magnetometer_fails_only_9d_jobs(tmp_path):
 
 
 def test_trials_json_that_is_a_list_is_a_named_error(tmp_path):
-    B.broad_copy(tmp_path, "good")
+    bad_data.broad_copy(tmp_path, "good")
     trials = tmp_path / "broad" / "trials.json"
-    stem = B.BROAD_STEM
+    stem = bad_data.BROAD_STEM
     for text, field in (("[1, 2]", "trials"), ('{"trials": [1, 2]}', "trials"),
                         (json.dumps({"trials": {stem: ["rotation"]}}), f"trials.{stem}"),
                         (json.dumps({"trials": {stem: {"groups": "rotation"}}}), f"trials.{stem}.groups")):
         trials.write_text(text)
         with pytest.raises(DatasetFormatError, match=rf"trials.json: field '{field}': (not a BROAD trials.json: )?"
                                                      "expected"):
-            get_dataset("broad", tmp_path).load_trial(B.BROAD_STEM)
+            get_dataset("broad", tmp_path).load_trial(bad_data.BROAD_STEM)
     code, out = _verify(tmp_path, "broad")
     assert code == 1 and "DatasetFormatError" in out and "trials.json" in out
 

@@ -6,7 +6,7 @@ import h5py
 import numpy as np
 import pytest
 import scipy.io
-import table_files as T
+import table_files
 
 from imubench.core import quat as Q
 from imubench.core.errors import UsageError
@@ -29,7 +29,7 @@ def isolated(tmp_path, monkeypatch):
 
 @pytest.fixture(scope="module")
 def trial():
-    return T.synthetic_trial()
+    return table_files.synthetic_trial()
 
 
 def angle_deg(a, b):
@@ -38,7 +38,7 @@ def angle_deg(a, b):
 
 def catalogue(tmp_path, options: str, name: str = "mine", folder: str = "rec"):
     (tmp_path / folder).mkdir(exist_ok=True)
-    T.write_catalogue(tmp_path / "imubench.toml", name, folder, options)
+    table_files.write_catalogue(tmp_path / "imubench.toml", name, folder, options)
 
 
 def assert_same(got, want, mag=True, atol=1e-9):
@@ -53,8 +53,8 @@ def assert_same(got, want, mag=True, atol=1e-9):
 
 
 def test_csv_in_g_deg_s_ms_xyzw_with_mask_reads_as_the_trial(tmp_path, trial):
-    catalogue(tmp_path, T.CSV_OPTIONS)
-    T.trial_frame(trial).to_csv(tmp_path / "rec" / "walk.csv", index=False)
+    catalogue(tmp_path, table_files.CSV_OPTIONS)
+    table_files.trial_frame(trial).to_csv(tmp_path / "rec" / "walk.csv", index=False)
     ad = get_dataset("mine")
     assert ad.trial_names() == ["walk"] and ad.path == tmp_path / "rec"
     got = ad.load_trial("walk")
@@ -71,8 +71,8 @@ FORMAT_WRITERS = {
 
 @pytest.mark.parametrize("fmt,suffix", [("tsv", ".tsv"), ("parquet", ".parquet")])
 def test_tsv_and_parquet(tmp_path, trial, fmt, suffix):
-    catalogue(tmp_path, T.CSV_OPTIONS.replace('"*.csv"', f'"*{suffix}"'))
-    FORMAT_WRITERS[fmt](T.trial_frame(trial), tmp_path / "rec" / f"walk{suffix}")
+    catalogue(tmp_path, table_files.CSV_OPTIONS.replace('"*.csv"', f'"*{suffix}"'))
+    FORMAT_WRITERS[fmt](table_files.trial_frame(trial), tmp_path / "rec" / f"walk{suffix}")
     got = get_dataset("mine").load_trial("walk")
     assert_same(got, trial) and got.meta["format"] == fmt
 
@@ -111,8 +111,8 @@ def test_hdf5_mat_npz_with_one_n_by_3_array_per_sensor(tmp_path, trial, fmt):
 
 @pytest.mark.parametrize("unit", ["s", "us", "ns"])
 def test_time_units_and_integer_epoch_nanoseconds(tmp_path, trial, unit):
-    catalogue(tmp_path, T.CSV_OPTIONS.replace('unit = "ms" }', f'unit = "{unit}" }}'))
-    T.trial_frame(trial, time_unit=unit).to_csv(tmp_path / "rec" / "walk.csv", index=False)
+    catalogue(tmp_path, table_files.CSV_OPTIONS.replace('unit = "ms" }', f'unit = "{unit}" }}'))
+    table_files.trial_frame(trial, time_unit=unit).to_csv(tmp_path / "rec" / "walk.csv", index=False)
     got = get_dataset("mine").load_trial("walk")
     np.testing.assert_allclose(got.t, trial.t - trial.t[0], atol=1e-9)
     if unit == "ns":
@@ -121,14 +121,14 @@ def test_time_units_and_integer_epoch_nanoseconds(tmp_path, trial, unit):
 
 @pytest.mark.parametrize("unit", ["nT", "G"])
 def test_magnetometer_units(tmp_path, trial, unit):
-    catalogue(tmp_path, T.CSV_OPTIONS.replace('unit = "uT"', f'unit = "{unit}"'))
-    T.trial_frame(trial, mag_unit=unit).to_csv(tmp_path / "rec" / "walk.csv", index=False)
+    catalogue(tmp_path, table_files.CSV_OPTIONS.replace('unit = "uT"', f'unit = "{unit}"'))
+    table_files.trial_frame(trial, mag_unit=unit).to_csv(tmp_path / "rec" / "walk.csv", index=False)
     np.testing.assert_allclose(get_dataset("mine").load_trial("walk").mag, trial.mag, atol=1e-9)
 
 
 def test_magnetometer_in_arbitrary_units_keeps_its_direction(tmp_path, trial):
-    catalogue(tmp_path, T.CSV_OPTIONS.replace('unit = "uT"', 'unit = "au"'))
-    df = T.trial_frame(trial)
+    catalogue(tmp_path, table_files.CSV_OPTIONS.replace('unit = "uT"', 'unit = "au"'))
+    df = table_files.trial_frame(trial)
     norm = np.linalg.norm(trial.mag, axis=1).mean()
     for a in "xyz":
         df[f"mag_{a}"] /= norm
@@ -143,11 +143,11 @@ def test_reference_earth_to_sensor_in_ned_is_turned_into_sensor_to_enu(tmp_path,
     """A NED reference of the inverse rotation: the adapter conjugates and rotates it to ENU."""
     q_ned_enu = Q.conj(np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0]))
     q_file = Q.conj(Q.mul(np.broadcast_to(q_ned_enu, trial.quat_ref.shape), trial.quat_ref))  # earth(NED)->sensor
-    df = T.trial_frame(trial, order="wxyz")
+    df = table_files.trial_frame(trial, order="wxyz")
     for i, c in enumerate("wxyz"):
         df[f"q{c}"] = q_file[:, i]
     df.to_csv(tmp_path / "rec" / "walk.csv", index=False)
-    catalogue(tmp_path, T.CSV_OPTIONS.replace(
+    catalogue(tmp_path, table_files.CSV_OPTIONS.replace(
         '["qx", "qy", "qz", "qw"], order = "xyzw", direction = "sensor_to_earth", frame = "ENU"',
         '["qw", "qx", "qy", "qz"], order = "wxyz", direction = "earth_to_sensor", frame = "NED"'))
     got = get_dataset("mine").load_trial("walk")
@@ -169,11 +169,11 @@ def test_mocap_reference_of_arbitrary_heading_is_scored_heading_aligned(tmp_path
     q_world = Q.mul(np.broadcast_to(Q.conj(turn), trial.quat_ref.shape), trial.quat_ref)
     if frame == "z-down":                                                # 180° about the world's x: z down
         q_world = Q.mul(np.broadcast_to(np.array([0.0, 1.0, 0.0, 0.0]), q_world.shape), q_world)
-    df = T.trial_frame(trial)
+    df = table_files.trial_frame(trial)
     for i, c in enumerate("wxyz"):
         df[f"q{c}"] = q_world[:, i]
     df.to_csv(tmp_path / "rec" / "walk.csv", index=False)
-    catalogue(tmp_path, T.CSV_OPTIONS.replace('frame = "ENU"', f'frame = "{frame}"'))
+    catalogue(tmp_path, table_files.CSV_OPTIONS.replace('frame = "ENU"', f'frame = "{frame}"'))
     got = get_dataset("mine").load_trial("walk")
     assert got.ref_frame == "z-up, arbitrary heading" and not got.heading_valid
     assert got.meta["reference"]["source"].endswith(f"(xyzw, sensor_to_earth, {frame})")
@@ -189,39 +189,39 @@ def test_mocap_reference_of_arbitrary_heading_is_scored_heading_aligned(tmp_path
 
 def test_axes_remap_rotates_the_sensors_into_the_reference_frame(tmp_path, trial):
     """A sensor mounted with x and y swapped and z down: ``axes = ["y", "x", "-z"]`` undoes it."""
-    df = T.trial_frame(trial)
+    df = table_files.trial_frame(trial)
     for s in ("acc", "gyr", "mag"):
         x, y, z = df[f"{s}_x"].copy(), df[f"{s}_y"].copy(), df[f"{s}_z"].copy()
         df[f"{s}_x"], df[f"{s}_y"], df[f"{s}_z"] = y, x, -z
     df.to_csv(tmp_path / "rec" / "walk.csv", index=False)
-    catalogue(tmp_path, T.CSV_OPTIONS + '\naxes = ["y", "x", "-z"]')
+    catalogue(tmp_path, table_files.CSV_OPTIONS + '\naxes = ["y", "x", "-z"]')
     assert_same(get_dataset("mine").load_trial("walk"), trial)
 
 
 def test_axes_remap_proper_rotation(tmp_path, trial):
     """The file's axes are the body's turned 90° about z (file x = body y, file y = −body x)."""
-    df = T.trial_frame(trial)
+    df = table_files.trial_frame(trial)
     for s in ("acc", "gyr", "mag"):
         x, y = df[f"{s}_x"].copy(), df[f"{s}_y"].copy()
         df[f"{s}_x"], df[f"{s}_y"] = y, -x
     df.to_csv(tmp_path / "rec" / "walk.csv", index=False)
-    catalogue(tmp_path, T.CSV_OPTIONS + '\naxes = ["-y", "x", "z"]')
+    catalogue(tmp_path, table_files.CSV_OPTIONS + '\naxes = ["-y", "x", "z"]')
     assert_same(get_dataset("mine").load_trial("walk"), trial)
-    catalogue(tmp_path, T.CSV_OPTIONS + '\naxes = ["y", "x", "z"]')
+    catalogue(tmp_path, table_files.CSV_OPTIONS + '\naxes = ["y", "x", "z"]')
     with pytest.raises(UsageError, match=r"mine\.options.*mirror image"):
         get_dataset("mine")
-    catalogue(tmp_path, T.CSV_OPTIONS + '\naxes = ["x", "x", "z"]')
+    catalogue(tmp_path, table_files.CSV_OPTIONS + '\naxes = ["x", "x", "z"]')
     with pytest.raises(UsageError, match="each of x, y, z must appear once"):
         get_dataset("mine")
 
 
 def test_empty_reference_cells_are_gaps_not_scored(tmp_path, trial):
-    df = T.trial_frame(trial)
+    df = table_files.trial_frame(trial)
     df.loc[100:199, ["qx", "qy", "qz", "qw"]] = np.nan   # written as empty cells
     df.loc[300, "qy"] = np.nan                            # one empty cell makes the row a gap
     df.to_csv(tmp_path / "rec" / "walk.csv", index=False)
     assert ",,,," in (tmp_path / "rec" / "walk.csv").read_text()
-    catalogue(tmp_path, T.CSV_OPTIONS)
+    catalogue(tmp_path, table_files.CSV_OPTIONS)
     got = get_dataset("mine").load_trial("walk")
     gap = ~np.isfinite(got.quat_ref).all(axis=1)
     assert gap.sum() == 101 and gap[100:200].all() and gap[300]
@@ -232,16 +232,16 @@ def test_empty_reference_cells_are_gaps_not_scored(tmp_path, trial):
 
 
 def test_missing_sensor_cell_is_an_error_naming_file_line_and_column_unless_dropped(tmp_path, trial):
-    df = T.trial_frame(trial)
+    df = table_files.trial_frame(trial)
     df.loc[41, "gyr_y"] = np.nan
     df.loc[42:43, "acc_z"] = np.nan
     path = tmp_path / "rec" / "walk.csv"
     df.to_csv(path, index=False)
-    catalogue(tmp_path, T.CSV_OPTIONS)
+    catalogue(tmp_path, table_files.CSV_OPTIONS)
     with pytest.raises(DatasetFormatError, match=r"walk\.csv: field 'acc_z': empty or NaN sensor value on line 44 "
                                                  r"\(data row 43\); 2 such rows in acc"):
         get_dataset("mine").load_trial("walk")
-    catalogue(tmp_path, T.CSV_OPTIONS + '\nfill = "drop"')
+    catalogue(tmp_path, table_files.CSV_OPTIONS + '\nfill = "drop"')
     got = get_dataset("mine").load_trial("walk")
     assert got.n == trial.n - 3 and got.meta["cleanup"] == {"nan_sensor_rows_dropped": 3}
     rep = verify_dataset("mine")[0]
@@ -249,20 +249,21 @@ def test_missing_sensor_cell_is_an_error_naming_file_line_and_column_unless_drop
 
 
 def test_non_numeric_cell_and_missing_column_are_named(tmp_path, trial):
-    df = T.trial_frame(trial).astype({"gyr_x": object})
+    df = table_files.trial_frame(trial).astype({"gyr_x": object})
     df.loc[9, "gyr_x"] = "oops"
     df.to_csv(tmp_path / "rec" / "walk.csv", index=False)
-    catalogue(tmp_path, T.CSV_OPTIONS)
+    catalogue(tmp_path, table_files.CSV_OPTIONS)
     with pytest.raises(DatasetFormatError, match=r"field 'gyr_x': not a number: 'oops' on line 11"):
         get_dataset("mine").load_trial("walk")
-    catalogue(tmp_path, T.CSV_OPTIONS.replace('"acc_z"', '"acc_w"'))
+    catalogue(tmp_path, table_files.CSV_OPTIONS.replace('"acc_z"', '"acc_w"'))
     with pytest.raises(DatasetFormatError, match=r"field 'acc_w': column missing \(found: time, acc_x"):
         get_dataset("mine").load_trial("walk")
 
 
 def test_no_reference_still_loads_and_verifies(tmp_path, trial):
-    catalogue(tmp_path, "\n".join(ln for ln in T.CSV_OPTIONS.splitlines() if not ln.startswith(("quat", "mask"))))
-    T.trial_frame(trial).to_csv(tmp_path / "rec" / "walk.csv", index=False)
+    catalogue(tmp_path, "\n".join(ln for ln in table_files.CSV_OPTIONS.splitlines()
+                                   if not ln.startswith(("quat", "mask"))))
+    table_files.trial_frame(trial).to_csv(tmp_path / "rec" / "walk.csv", index=False)
     got = get_dataset("mine").load_trial("walk")
     assert np.isnan(got.quat_ref).all() and "no quat columns" in got.meta["reference"]["source"]
     [rep] = verify_dataset("mine")
@@ -289,14 +290,14 @@ def test_bad_entries_name_the_catalogue_and_the_key(tmp_path, options, message):
 
 
 def test_unknown_option_and_duplicate_stems(tmp_path, trial):
-    catalogue(tmp_path, T.CSV_OPTIONS + '\ncolumns = "x"')
+    catalogue(tmp_path, table_files.CSV_OPTIONS + '\ncolumns = "x"')
     with pytest.raises(ValueError, match=r"unknown option\(s\) \['columns'\]"):
         get_dataset("mine")
-    catalogue(tmp_path, T.CSV_OPTIONS.replace('"*.csv"', '"**/*.csv"'))
+    catalogue(tmp_path, table_files.CSV_OPTIONS.replace('"*.csv"', '"**/*.csv"'))
     (tmp_path / "rec" / "a").mkdir()
     (tmp_path / "rec" / "b").mkdir()
     for sub in ("a", "b"):
-        T.trial_frame(trial).to_csv(tmp_path / "rec" / sub / "walk.csv", index=False)
+        table_files.trial_frame(trial).to_csv(tmp_path / "rec" / sub / "walk.csv", index=False)
     with pytest.raises(DatasetFormatError, match="two files make trial 'walk'"):
         get_dataset("mine").trial_names()
 

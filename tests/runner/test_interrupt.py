@@ -20,7 +20,7 @@ import imubench
 from imubench.core.errors import UsageError
 from imubench.core.metrics import METRICS
 from imubench.estimators.base import _REGISTRY, register_estimator
-from imubench.runner import executors as E
+from imubench.runner import executors
 from imubench.runner.api import RunInterrupted
 from imubench.runner.plan import plan_jobs
 from imubench.runner.rundir import read_manifest, read_metrics
@@ -214,14 +214,15 @@ def test_dask_refuses_paths_the_workers_cannot_use(tmp_path):
     with LocalCluster(n_workers=1, processes=False, protocol="tcp://", host="127.0.0.1",
                       dashboard_address=None) as cluster:
         with pytest.raises(UsageError, match=r"cannot use the run's paths: .*nowhere: does not exist on the worker"):
-            list(E.execute("dask", [[moved]], {"cache_dir": str(tmp_path / "c")}, scheduler=cluster.scheduler_address))
+            list(executors.execute("dask", [[moved]], {"cache_dir": str(tmp_path / "c")},
+                                   scheduler=cluster.scheduler_address))
         ro = tmp_path / "ro"
         ro.mkdir()
         ro.chmod(0o500)
         try:
             if not os.access(ro, os.W_OK):  # root may write anywhere: then nothing to refuse
                 with pytest.raises(UsageError, match=r"ro/cache: not writable by the worker"):
-                    list(E.execute("dask", [[job]], {"cache_dir": str(ro / "cache")},
+                    list(executors.execute("dask", [[job]], {"cache_dir": str(ro / "cache")},
                                    scheduler=cluster.scheduler_address))
         finally:
             ro.chmod(0o700)

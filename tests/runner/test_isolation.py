@@ -9,8 +9,7 @@ from click.testing import CliRunner
 import imubench
 from imubench.cli import main
 from imubench.estimators.base import _REGISTRY, register_estimator
-from imubench.runner import execute as X
-from imubench.runner import executors as E
+from imubench.runner import execute, executors
 from imubench.runner.api import RunNotice
 from imubench.runner.rundir import read_metrics, write_metrics
 from imubench.runner.store import ResultCache
@@ -78,7 +77,7 @@ def test_task_error_is_not_a_lost_worker():
             raise RuntimeError("boom")
 
     job = imubench.runner.plan.plan_jobs(["gyro"], ["synthetic"], "static_tilted_100hz")[0]
-    (row,) = E._rows_or_failure(Raising(), [job])
+    (row,) = executors._rows_or_failure(Raising(), [job])
     assert row["status"] == "failed" and row["error"] == "error in the worker: RuntimeError: boom"
 
 
@@ -99,19 +98,19 @@ def _first_row_without_result(df: pd.DataFrame) -> pd.DataFrame:
     """``df`` with gyro's first trial replaced by a row of a job that never ran (no tags)."""
     first = df.index[df["estimator"] == "gyro"][0]
     job = imubench.runner.plan.plan_jobs(["gyro"], ["synthetic"], df.loc[first, "trial"])[0]
-    lost = pd.DataFrame([X.failed_row(job, "loading trial: OSError: gone")])
+    lost = pd.DataFrame([execute.failed_row(job, "loading trial: OSError: gone")])
     return pd.concat([df.drop(index=first).iloc[:0], lost, df.drop(index=first)], ignore_index=True)
 
 
 def test_run_prints_the_table_when_a_first_trial_has_no_result(tmp_path, monkeypatch):
-    real = X.load_trial
+    real = execute.load_trial
 
     def flaky(ref):
         if ref.name == "static_tilted_100hz":
             raise OSError("gone")
         return real(ref)
 
-    monkeypatch.setattr(X, "load_trial", flaky)
+    monkeypatch.setattr(execute, "load_trial", flaky)
     res = CliRunner().invoke(main, ["run", "-e", "gyro,acc", "-d", "synthetic", "-t", TRIALS, "--executor", "serial",
                                     "--no-cache", "--out", str(tmp_path / "r")])
     assert res.exit_code == 3, res.output
