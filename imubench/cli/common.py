@@ -33,8 +33,34 @@ EXIT_INTERRUPTED = 4
 USER_ERRORS = (UsageError, UnknownNameError, DataNotFoundError, DatasetFormatError, TrialValidationError,
                FileNotFoundError)
 
-console = Console()
-err_console = Console(stderr=True)
+class CommandConsole:
+    """The running command's rich :class:`~rich.console.Console` (stdout, or stderr), made when
+    the command first prints, so its width is ``$COLUMNS`` (else the terminal's) as it is for this
+    command; a process that runs several commands (a notebook, the tests) gets one per command.
+    Outside a command, one console per process. Attribute access goes to that console."""
+
+    def __init__(self, stderr: bool = False):
+        self._stderr = stderr
+        self._outside: Console | None = None
+
+    def current(self) -> Console:
+        ctx = click.get_current_context(silent=True)
+        if ctx is None:
+            if self._outside is None:
+                self._outside = Console(stderr=self._stderr)
+            return self._outside
+        meta = ctx.find_root().meta
+        key = f"imubench.console.{'stderr' if self._stderr else 'stdout'}"
+        if key not in meta:
+            meta[key] = Console(stderr=self._stderr)
+        return meta[key]
+
+    def __getattr__(self, name):
+        return getattr(self.current(), name)
+
+
+console = CommandConsole()
+err_console = CommandConsole(stderr=True)
 
 
 def debug_enabled() -> bool:

@@ -8,7 +8,6 @@ boundaries; nothing is ever shortened with an ellipsis.
 from __future__ import annotations
 
 import copy
-import os
 import re
 from collections.abc import Iterable
 
@@ -17,7 +16,7 @@ from rich.measure import Measurement
 from rich.table import Table
 from rich.text import Text
 
-__all__ = ["fit_table", "print_table", "terminal_width", "wrap_name", "column_groups", "split_text_table"]
+__all__ = ["fit_table", "print_table", "wrap_name", "column_groups", "split_text_table"]
 
 MIN_KEY_WIDTH = 12
 _BREAK = re.compile(r"(?<=[_\-/ ])")
@@ -116,17 +115,13 @@ def fit_table(table: Table, width: int, console: Console | None = None, key_colu
     return [_subtable(table, keys + g, f"part {j + 1} of {n}", last=j == n - 1) for j, g in enumerate(groups)]
 
 
-def terminal_width(console: Console) -> int:
-    """``$COLUMNS`` as it is now (a console reads it once, when it is made), else the console's width."""
-    cols = os.environ.get("COLUMNS", "")
-    return int(cols) if cols.isdigit() and int(cols) > 0 else console.width
-
-
 def print_table(console: Console, table: Table, key_columns: int = 1) -> None:
-    """Print ``table`` on ``console``, split to the terminal's width (:func:`fit_table`)."""
-    width = terminal_width(console)
+    """Print ``table`` on ``console``, split to the console's width (:func:`fit_table`): the CLI's
+    consoles are made per command (``cli.common.CommandConsole``), so that is ``$COLUMNS`` or the
+    terminal's width when the command runs."""
+    width = console.width
     for part in fit_table(table, width, console, key_columns):
-        console.print(part, width=width)
+        console.print(part)
 
 
 def split_text_table(head: list[str], rows: Iterable[list[str]], width: int,

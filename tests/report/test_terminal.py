@@ -2,15 +2,18 @@
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
+from click.testing import CliRunner
 from rich.console import Console
 from rich.table import Table
 
+from imubench.cli import main
 from imubench.report import build_tables, rich_tables
 from imubench.report.terminal import fit_table, split_text_table, wrap_name
 from imubench.runner.rundir import write_metrics
@@ -105,3 +108,19 @@ def test_report_at_80_columns_prints_every_number(twelve_estimator_run):
     for col in table.columns:                            # every per-trial value, as the table formats it
         for trial in table.rows:
             assert table.cell_text(table.rows.index(trial), table.columns.index(col)) in text
+
+
+def test_one_process_follows_columns_as_it_changes(twelve_estimator_run):
+    """The CLI's consoles are made once, at import (with this suite's COLUMNS=200): a report
+    printed in the same process at COLUMNS=80, then 120, then 80 again is split to each width,
+    and the two 80-column outputs are the same."""
+    out, _ = twelve_estimator_run
+    printed = []
+    for width in (80, 120, 80):
+        res = CliRunner().invoke(main, ["report", str(out), "--no-plots"], env={"COLUMNS": str(width), "NO_COLOR": "1"})
+        assert res.exit_code == 0, res.output
+        assert max(len(line) for line in res.output.splitlines()) <= width and "…" not in res.output
+        assert max(len(line) for line in res.output.splitlines()) > width - 25      # the width is used, too
+        printed.append(res.output)
+    parts = [int(re.search(r"part 1 of (\d+)", " ".join(text.split())).group(1)) for text in printed]
+    assert parts[0] == parts[2] > parts[1] >= 2 and printed[0] == printed[2]
