@@ -80,3 +80,19 @@ def test_sample_periods_are_remembered_per_trial_and_forgotten_with_it(synthetic
     del tr, first, doubled
     gc.collect()
     assert key not in _common._PERIODS
+
+
+def test_q0_is_checked_once_by_its_param_spec_and_normalised(synthetic_trials):
+    """A bad ``q0`` is refused by the estimator's ``param_spec`` before any estimate (the one
+    check); a given one is normalised: ``(2, 0, 0, 0)`` starts where ``(1, 0, 0, 0)`` does."""
+    import pytest
+
+    from imubench.estimators.classical import _common
+    tr = synthetic_trials[0]
+    for bad in ([0, 0, 0, 0], [1, 0, 0], [float("nan"), 0, 0, 1], "north"):
+        with pytest.raises(ValueError, match=r"madgwick': q0: expected 4 numbers w,x,y,z or 'broad' or None"):
+            get_estimator("madgwick", q0=bad).estimate(tr)
+    assert not hasattr(_common, "check_q0")
+    a = get_estimator("madgwick", q0=(2.0, 0.0, 0.0, 0.0)).estimate(tr)
+    b = get_estimator("madgwick", q0=(1.0, 0.0, 0.0, 0.0)).estimate(tr)
+    np.testing.assert_array_equal(a, b)

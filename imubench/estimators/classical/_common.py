@@ -35,7 +35,7 @@ from ...core.jit import njit
 from ...core.trial import Sensors
 from ..base import Estimator, EstimatorInputError
 
-__all__ = ["CompiledFilter", "sample_periods", "initial_attitude", "quat_from_acc_mag", "check_q0", "as_bool",
+__all__ = ["CompiledFilter", "sample_periods", "initial_attitude", "quat_from_acc_mag", "as_bool",
            "exp_half_step", "tilt_q0", "triad_q0", "unit3"]
 
 #: relative agreement (1 ppm) below which measured sample intervals are replaced by 1/fs
@@ -203,31 +203,21 @@ def as_bool(v: Any) -> bool:
 Q0_STATES = ("broad",)
 
 
-def check_q0(q0: Any) -> np.ndarray | None:
-    """Validate a ``q0`` parameter: None, a named state (:data:`Q0_STATES`, returned as None
-    here; see :func:`initial_attitude`) or 4 numbers (normalised here), sensor -> ENU."""
-    if q0 is None or (isinstance(q0, str) and q0.strip().lower() in Q0_STATES):
-        return None
-    arr = np.asarray(q0, dtype=float).reshape(-1)
-    if arr.shape != (4,) or not np.all(np.isfinite(arr)) or not np.linalg.norm(arr) > 0:
-        raise ValueError(f"q0 must be None, 'broad' or 4 finite numbers w, x, y, z (sensor -> ENU), got {q0!r}")
-    return arr / np.linalg.norm(arr)
-
-
 def initial_attitude(s: Sensors, use_mag: bool, q0: Any = None) -> np.ndarray:
-    """Initial attitude (4,), sensor -> ENU: ``q0`` if given; ``"broad"``: BROAD's example code's
-    initial state from the first accelerometer and magnetometer samples
+    """Initial attitude (4,), sensor -> ENU: ``q0`` if given (normalised); ``"broad"``: BROAD's
+    example code's initial state from the first accelerometer and magnetometer samples
     (:func:`~imubench.estimators.classical.conventions.broad_initial_quat`; needs a
     magnetometer); else from the first sample (accelerometer tilt for 6D, accelerometer +
-    magnetometer TRIAD for 9D)."""
+    magnetometer TRIAD for 9D). ``q0`` was checked once, by the estimator's ``param_spec``
+    (``Param("quat", choices=Q0_STATES)``: 4 finite numbers, not all zero), before any estimate."""
     if isinstance(q0, str) and q0.strip().lower() == "broad":
         if s.mag is None:
             raise EstimatorInputError("q0='broad' (BROAD's initial state) needs a magnetometer; the trial has none")
         from .conventions import broad_initial_quat
         return broad_initial_quat(s.acc[0], s.mag[0])
-    given = check_q0(q0)
-    if given is not None:
-        return given
+    if q0 is not None:
+        given = np.asarray(q0, dtype=np.float64)
+        return given / np.linalg.norm(given)
     if use_mag and s.mag is not None:
         return quat_from_acc_mag(s.acc[0], s.mag[0])
     a = s.acc[0]
