@@ -58,6 +58,12 @@ class CommandConsole:
     def __getattr__(self, name):
         return getattr(self.current(), name)
 
+    def __enter__(self):
+        return self.current().__enter__()
+
+    def __exit__(self, *exc):
+        return self.current().__exit__(*exc)
+
 
 console = CommandConsole()
 err_console = CommandConsole(stderr=True)
@@ -198,7 +204,7 @@ def job_progress(label: str, quiet: bool):
 
     bar = Progress(TextColumn(f"[bold]{label}"), BarColumn(), MofNCompleteColumn(),
                    TextColumn("{task.fields[failed]} failed"), TimeElapsedColumn(), TextColumn("ETA"),
-                   TimeRemainingColumn(), console=err_console, disable=quiet, transient=False)
+                   TimeRemainingColumn(), console=err_console.current(), disable=quiet, transient=False)
     task = bar.add_task("jobs", total=None, failed=0)
 
     def on_progress(done: int, total: int, failed: int) -> None:
