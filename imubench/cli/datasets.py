@@ -72,8 +72,11 @@ def info_cmd(name, data_root, trials, no_trials) -> None:
     if info.get("manual"):
         console.print(f"  [bold]manual:[/] {info['manual']}", highlight=False, soft_wrap=True)
     if info["options"]:
+        scalar = [k for k, v in info["options"].items() if isinstance(v, (bool, int, float, str))]
+        hint = f" (change one: --dataset-option {info['name']}.{scalar[0]}=VALUE)" if scalar else ""
         console.print("  [bold]options:[/] " + escape(", ".join(f"{k}={v!r}" for k, v in info["options"].items()
-                                                                 if v is not None)), highlight=False)
+                                                                 if v is not None) + hint), highlight=False,
+                      soft_wrap=True)
     if not info["present"]:
         hint = f"; `imubench datasets fetch {info['name']}` downloads it" if info["downloads"] else ""
         console.print(f"  [yellow]not present locally[/] (expected at {info['path']}){hint}", highlight=False,

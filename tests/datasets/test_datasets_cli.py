@@ -88,6 +88,8 @@ def test_dataset_option_from_the_command_line(tmp_path, monkeypatch):
         assert res.exit_code == 2 and message in " ".join(res.output.split()), (option, res.output)
     res = CliRunner().invoke(main, ["run", "-e", "gyro", "-d", "synthetic", "--dataset-option", "synthetic.x=1"])
     assert res.exit_code == 2 and "dataset 'synthetic' has no options" in res.output
+    res = CliRunner().invoke(main, ["datasets", "info", "euroc", "--data-root", str(root), "--no-trials"], env=WIDE)
+    assert "options: subtract_bias=False (change one: --dataset-option euroc.subtract_bias=VALUE)" in res.output
     res = CliRunner().invoke(main, ["datasets", "verify", "euroc", "--data-root", str(root), "--no-checksums",
                                     "--dataset-option", "euroc.subtract_bias=true"], env=WIDE)
     assert res.exit_code == 0, res.output

@@ -9,7 +9,7 @@ import sys
 import tomllib
 from pathlib import Path
 
-import table_files as T
+import table_files
 
 from imubench.datasets.table import TableDataset
 
@@ -21,7 +21,7 @@ def blocks() -> list[tuple[str, str]]:
 
 
 def test_your_data_doc_runs_as_written(tmp_path):
-    csv = T.write_doc_recordings(tmp_path / "recordings")
+    csv = table_files.write_doc_recordings(tmp_path / "recordings")
     bs = blocks()
     kinds = [k for k, _ in bs]
     assert kinds.count("sh") == 3, kinds
@@ -48,15 +48,3 @@ def test_the_entry_reference_lists_every_option_and_nothing_else():
     assert entry["adapter"] == "table"
     assert set(entry["options"]) | {"fs"} == set(TableDataset.default_options)
 
-
-def test_readme_your_data_example_runs(tmp_path):
-    """README's short "Your data" block, on the same recordings."""
-    text = (DOC.parents[1] / "README.md").read_text(encoding="utf-8")
-    [body] = [b for b in re.findall(r"^```sh\n(.*?)^```", text, flags=re.S | re.M) if "datasets add" in b]
-    T.write_doc_recordings(tmp_path / "recordings")
-    env = {k: v for k, v in os.environ.items() if k not in ("IMUBENCH_CATALOG", "IMUBENCH_DATASETS_TOML")}
-    env.update(COLUMNS="100", PYTHONPATH=str(DOC.parents[1]),
-               PATH=os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")]))
-    res = subprocess.run(["bash", "-e", "-c", body], cwd=tmp_path, env=env, capture_output=True, text=True)
-    assert res.returncode == 0, (res.stdout, res.stderr)
-    assert "2 trials loaded" in res.stdout and re.search(r"4 jobs \(\d+ from cache, 0 failed\)", res.stdout)

@@ -9,6 +9,8 @@ says how to treat it:
 - ``<!-- docs: skip REASON -->`` — not run here (the reason is printed as the skip reason);
 - ``<!-- docs: needs-data -->`` — run only when ../shared/data is present (CI has it);
 - ``<!-- docs: run COMMAND -->`` — run COMMAND in place of the block (e.g. what ``make demo`` runs);
+- ``<!-- docs: given FILE ... -->`` — the block names files a user brings (their plugin, their
+  recordings): the test makes them first (:data:`GIVEN`), then runs the block as written;
 - ``<!-- docs: output -->`` before an untagged block — the output of the block before it, compared
   line by line after stripping trailing spaces; a line ``...`` in the documented output stands for
   any number of lines.
@@ -36,8 +38,29 @@ DOCS = [p for p in [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 _COMMAND = re.compile(r"^\s*(\$ )?(imubench|python|make|pip|dask)\b")
 RUN_LANGS = {"sh", "bash", "console", "shell", "python"}
 _FENCE = re.compile(r"^```(\S*)\s*$")
-_DIRECTIVE = re.compile(r"<!--\s*docs:\s*(skip|needs-data|run|output)\b\s*(.*?)\s*-->")
+_DIRECTIVE = re.compile(r"<!--\s*docs:\s*(skip|needs-data|run|output|given)\b\s*(.*?)\s*-->")
 TIMEOUT_S = 600
+
+
+def _plugin_file(target: Path) -> None:
+    """docs/your-estimator.md's worked filter (its first python block, headed ``# myfilter.py``)."""
+    code = next(b.text for b in blocks(REPO / "docs" / "your-estimator.md") if b.lang == "python")
+    assert code.startswith("# myfilter.py"), "docs/your-estimator.md's first python block is no longer myfilter.py"
+    target.write_text(code + "\n", encoding="utf-8")
+
+
+def _recordings(target: Path) -> None:
+    """The two CSV recordings of docs/your-data.md (tests/datasets/table_files.py writes them)."""
+    sys.path.insert(0, str(REPO / "tests" / "datasets"))
+    try:
+        import table_files
+    finally:
+        sys.path.pop(0)
+    table_files.write_doc_recordings(target)
+
+
+#: the files a ``given`` directive may name, and how the test makes them in the working folder
+GIVEN = {"myfilter.py": _plugin_file, "recordings/": _recordings}
 
 
 @dataclass
@@ -135,6 +158,12 @@ def test_examples_run(path, tmp_path):
             skipped.append(f"{b.where}: needs ../shared/data")
             last = None
             continue
+        if b.directive == "given":
+            for name in b.argument.split():
+                if name not in GIVEN:
+                    pytest.fail(f"{b.where}: docs: given {name}: the test cannot make it (known: {', '.join(GIVEN)})")
+                if not (work / name).exists():
+                    GIVEN[name](work / name)
         last = _run(b, work, env)
         ran += 1
         if last.returncode != 0:
@@ -155,6 +184,13 @@ def test_directive_parser_and_matcher():
         sample.unlink()
     assert [(b.lang, b.directive, b.argument, b.text) for b in bs] == [("sh", "skip", "slow", "imubench train"),
                                                                         ("python", "", "", "print(1)")]
+    try:
+        sample.write_text("<!-- docs: given myfilter.py recordings/ -->\n```sh\nimubench run\n```\n")
+        [given] = blocks(sample)
+    finally:
+        sample.unlink()
+    assert (given.directive, given.argument.split()) == ("given", ["myfilter.py", "recordings/"])
+    assert set(given.argument.split()) <= set(GIVEN)
     assert _matches("a\n...\nd", "a\nb\nc\nd\n")
     assert _matches("a  \nb", "a\nb")
     assert not _matches("a\nb", "a\nc")
