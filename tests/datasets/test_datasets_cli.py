@@ -93,6 +93,12 @@ def test_dataset_option_from_the_command_line(tmp_path, monkeypatch):
     res = CliRunner().invoke(main, ["datasets", "verify", "euroc", "--data-root", str(root), "--no-checksums",
                                     "--dataset-option", "euroc.subtract_bias=true"], env=WIDE)
     assert res.exit_code == 0, res.output
+    res = CliRunner().invoke(main, ["sweep", "-e", "gyro", "-d", "euroc", "--data-root", str(root), "--vary",
+                                    "rate=100", "--dataset-option", "euroc.subtract_bias=true", "--executor", "serial",
+                                    "-q", "--out", str(tmp_path / "sweep")], env=WIDE)
+    assert res.exit_code == 0, res.output
+    man = json.loads((tmp_path / "sweep" / "manifest.json").read_text())
+    assert man["config"]["dataset_options"] == {"euroc": {"subtract_bias": True}}
     res = CliRunner().invoke(main, ["tune", "-e", "madgwick", "-d", "euroc", "--data-root", str(root), "--grid",
                                     "beta=0.02,0.1", "--dataset-option", "euroc.subtract_bias=true", "-q"], env=WIDE)
     assert res.exit_code == 0, res.output
