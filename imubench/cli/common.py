@@ -11,6 +11,7 @@ traceback; ``imubench --debug`` shows the traceback of usage errors too.
 from __future__ import annotations
 
 import functools
+import json
 import sys
 
 import click
@@ -32,8 +33,40 @@ EXIT_INTERRUPTED = 4
 USER_ERRORS = (UsageError, UnknownNameError, DataNotFoundError, DatasetFormatError, TrialValidationError,
                FileNotFoundError)
 
-console = Console()
-err_console = Console(stderr=True)
+class CommandConsole:
+    """The running command's rich :class:`~rich.console.Console` (stdout, or stderr), made when
+    the command first prints, so its width is ``$COLUMNS`` (else the terminal's) as it is for this
+    command; a process that runs several commands (a notebook, the tests) gets one per command.
+    Outside a command, one console per process. Attribute access goes to that console."""
+
+    def __init__(self, stderr: bool = False):
+        self._stderr = stderr
+        self._outside: Console | None = None
+
+    def current(self) -> Console:
+        ctx = click.get_current_context(silent=True)
+        if ctx is None:
+            if self._outside is None:
+                self._outside = Console(stderr=self._stderr)
+            return self._outside
+        meta = ctx.find_root().meta
+        key = f"imubench.console.{'stderr' if self._stderr else 'stdout'}"
+        if key not in meta:
+            meta[key] = Console(stderr=self._stderr)
+        return meta[key]
+
+    def __getattr__(self, name):
+        return getattr(self.current(), name)
+
+    def __enter__(self):
+        return self.current().__enter__()
+
+    def __exit__(self, *exc):
+        return self.current().__exit__(*exc)
+
+
+console = CommandConsole()
+err_console = CommandConsole(stderr=True)
 
 
 def debug_enabled() -> bool:
@@ -73,6 +106,23 @@ CATALOG = click.option("--catalog", "catalogs", multiple=True, expose_value=Fals
                             "$IMUBENCH_CATALOG and ./imubench.toml; a later entry of a name wins. Repeatable.")
 
 
+def _dataset_options(ctx, param, value):
+    """click callback of ``--dataset-option``: ``("euroc.subtract_bias=true",)`` -> ``{"euroc": {...}}``."""
+    from ..runner.plan import parse_dataset_options
+    try:
+        return parse_dataset_options(value or ())
+    except UsageError as exc:
+        raise click.BadParameter(str(exc)) from exc
+
+
+#: ``--dataset-option NAME.KEY=VALUE`` (repeatable) on the commands that load trials
+DATASET_OPTION = click.option(
+    "--dataset-option", "dataset_options", multiple=True, callback=_dataset_options, metavar="DATASET.KEY=VALUE",
+    help="Change an adapter option of a dataset for this command, repeatable (e.g. euroc.subtract_bias=true, "
+         "sassari.segments=true; `imubench datasets info NAME` lists them). Recorded in the manifest; part of the "
+         "cache key.")
+
+
 def csv_list(ctx, param, value):
     """click callback: ``"a,b"`` -> ``["a", "b"]``."""
     if value is None:
@@ -91,8 +141,11 @@ def command_line(ctx: click.Context) -> list[str]:
                 parts.append(str(value))
             continue
         value = ctx.params.get(param.name)
-        if value is None or value == param.default or value is False or value == ():
+        if value is None or value == param.default or value is False or value == () or value == {}:
             continue
+        if isinstance(value, dict):   # --dataset-option, parsed by its callback: back to NAME.KEY=VALUE
+            value = [f"{name}.{k}={v if isinstance(v, str) else json.dumps(v)}"
+                     for name, opts in value.items() for k, v in opts.items()]
         flag = max(param.opts, key=len)
         if param.is_flag:
             parts.append(flag)
@@ -151,7 +204,7 @@ def job_progress(label: str, quiet: bool):
 
     bar = Progress(TextColumn(f"[bold]{label}"), BarColumn(), MofNCompleteColumn(),
                    TextColumn("{task.fields[failed]} failed"), TimeElapsedColumn(), TextColumn("ETA"),
-                   TimeRemainingColumn(), console=err_console, disable=quiet, transient=False)
+                   TimeRemainingColumn(), console=err_console.current(), disable=quiet, transient=False)
     task = bar.add_task("jobs", total=None, failed=0)
 
     def on_progress(done: int, total: int, failed: int) -> None:

@@ -13,7 +13,7 @@ from ..datasets.table import FILLS, FORMATS
 from ..datasets.table_entry import add_table_entry
 from ..datasets.verify import verify_dataset
 from ..report.terminal import print_table
-from .common import CATALOG, EXIT_CHECK_FAILED, console, err_console, user_errors
+from .common import CATALOG, DATASET_OPTION, EXIT_CHECK_FAILED, console, err_console, user_errors
 
 DATA_ROOT = click.option("--data-root", type=click.Path(file_okay=False), default=None,
                          help="Folder holding the real datasets (else $IMUBENCH_DATA, else datasets.toml).")
@@ -72,8 +72,11 @@ def info_cmd(name, data_root, trials, no_trials) -> None:
     if info.get("manual"):
         console.print(f"  [bold]manual:[/] {info['manual']}", highlight=False, soft_wrap=True)
     if info["options"]:
+        scalar = [k for k, v in info["options"].items() if isinstance(v, (bool, int, float, str))]
+        hint = f" (change one: --dataset-option {info['name']}.{scalar[0]}=VALUE)" if scalar else ""
         console.print("  [bold]options:[/] " + escape(", ".join(f"{k}={v!r}" for k, v in info["options"].items()
-                                                                 if v is not None)), highlight=False)
+                                                                 if v is not None) + hint), highlight=False,
+                      soft_wrap=True)
     if not info["present"]:
         hint = f"; `imubench datasets fetch {info['name']}` downloads it" if info["downloads"] else ""
         console.print(f"  [yellow]not present locally[/] (expected at {info['path']}){hint}", highlight=False,
@@ -105,12 +108,19 @@ def info_cmd(name, data_root, trials, no_trials) -> None:
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
 @click.option("--all", "show_all", is_flag=True, help="Also list informational findings.")
 @click.option("--no-checksums", is_flag=True, help="Skip comparing files with the published sha256 values.")
+@DATASET_OPTION
 @user_errors
-def verify_cmd(name, data_root, trials, show_all, no_checksums) -> None:
+def verify_cmd(name, data_root, trials, show_all, no_checksums, dataset_options) -> None:
     """Load every trial and tabulate problems: reference NaN spans, time gaps, duplicates, gyro
     clipping, non-unit quaternions, reference/IMU disagreement, modified files.
     Exit code 1 if a trial cannot be loaded or a file differs from the published one."""
-    reports = verify_dataset(name, data_root, trials, checksums=not no_checksums)
+    from ..core.names import canonical_name
+    stray = sorted(set(dataset_options) - {canonical_name(name)})
+    if stray:
+        raise click.BadParameter(f"options for {', '.join(stray)}, but this verifies {name}",
+                                 param_hint="--dataset-option")
+    reports = verify_dataset(name, data_root, trials, checksums=not no_checksums,
+                             options=dataset_options.get(canonical_name(name)))
     table = Table(title=f"{name}: {len(reports)} trials")
     for col in ("trial", "status", "samples", "duration s", "problems"):
         table.add_column(col, overflow="fold")
@@ -168,7 +178,8 @@ def fetch_cmd(name, data_root, urls, shas, strip, no_progress) -> None:
 @click.option("--mag", metavar="X,Y,Z:UNIT", help="Magnetometer columns and unit: uT, nT, G or au.")
 @click.option("--quat", metavar="A,B,C,D:ORDER:DIRECTION:FRAME",
               help="Reference quaternion columns; ORDER wxyz|xyzw, DIRECTION sensor_to_earth|earth_to_sensor, "
-                   "FRAME ENU|NED (defaults: wxyz, sensor_to_earth, ENU).")
+                   "FRAME ENU|NED|z-up|z-down (z-up/z-down: a vertical axis, arbitrary heading, as a "
+                   "motion-capture room; defaults: wxyz, sensor_to_earth, ENU).")
 @click.option("--mask", metavar="COL", help="Column whose nonzero rows are scored (default: all rows).")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default=None,
               help="File format (default: from the suffix).")
