@@ -17,6 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import ClassVar
 
+from ..core.codehash import hash_memo
 from ..core.names import UnknownNameError, canonical_name
 from ..core.registry import Registry
 from ..core.trial import Trial
@@ -95,16 +96,21 @@ class DatasetAdapter:
         arrays. No code: the adapter's source belongs to the code version
         (:func:`imubench.runner.provenance.code_version`), so a changed fingerprint means
         changed data."""
-        files = self.trial_files(name)
+        files = [Path(p) for p in self.trial_files(name)]
         if not files:
             return self.load_trial(name).fingerprint()
-        h = hashlib.sha256(f"{FINGERPRINT_SCHEME}|{self.name}".encode())
-        for path in files:
-            h.update(str(Path(path).name).encode())
-            with open(path, "rb") as fh:
-                for chunk in iter(lambda: fh.read(1 << 20), b""):
-                    h.update(chunk)
-        return h.hexdigest()
+        scheme = f"{FINGERPRINT_SCHEME}|{self.name}"
+
+        def compute() -> str:
+            h = hashlib.sha256(scheme.encode())
+            for path in files:
+                h.update(path.name.encode())
+                with open(path, "rb") as fh:
+                    for chunk in iter(lambda: fh.read(1 << 20), b""):
+                        h.update(chunk)
+            return h.hexdigest()
+        # the bytes are read again only when a file's stat changed (see core.codehash.HashMemo)
+        return hash_memo().digest(f"trial:{scheme}", files, compute)
 
     def splits(self) -> dict[str, list[str]]:
         """Named subsets of trial names (e.g. the paper's ``train`` and ``test``)."""

@@ -21,13 +21,14 @@ from typing import Any
 
 import pandas as pd
 
+from ..core.codehash import hash_memo
 from ..core.errors import UsageError
 from ..core.names import canonical_name
 from ..core.plugins import load_plugins, plugin_specs
 from ..core.registry import class_target
 from ..datasets.base import get_dataset
 from ..datasets.config import catalogs_in_use, user_catalog_paths
-from ..estimators.base import Estimator, estimator_class, list_estimators, register_estimator
+from ..estimators.base import Estimator, estimator_class, get_estimator, list_estimators, register_estimator
 from .execute import CACHE_WRITE_ERROR, cached_row, failed_row, prepare_worker
 from .executors import EXECUTORS, ExecutorLost, default_jobs, execute
 from .plan import EstimatorSpec, Job, canonical_label, parse_estimator_list, plan_jobs
@@ -259,6 +260,7 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
         "n_jobs": len(jobs),
         "notes": [],
     }
+    hash_memo().save()  # the data and checkpoint hashes, for the next run
 
     def note(message: str) -> None:
         manifest["notes"].append(message)
@@ -290,11 +292,14 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
     rows: dict[str, dict] = {}
     cache = ResultCache(cache_dir) if cache_dir else None
     pending: list[Job] = []
+    estimators: dict[EstimatorSpec, Estimator] = {}  # one instance per setting for the cache keys
     for job in jobs:
         saved = not job.save_estimate or estimate_path(run_dir, job.trial.dataset, job.trial.name,
                                                        job.job_id).is_file()
         usable = cache is not None and saved and fingerprints[job.trial.key]
-        hit = cached_row(job, cache, fingerprints[job.trial.key]) if usable else None
+        if usable and job.estimator not in estimators:
+            estimators[job.estimator] = get_estimator(job.estimator.name, **job.estimator.param_dict)
+        hit = cached_row(job, cache, fingerprints[job.trial.key], estimators[job.estimator]) if usable else None
         if hit is not None:
             rows[job.job_id] = hit
         else:

@@ -136,9 +136,11 @@ def cached_result_problem(result: dict[str, Any]) -> str | None:
     return None
 
 
-def cached_row(job: Job, cache: ResultCache, fingerprint: str) -> dict[str, Any] | None:
-    """The job's row from the cache, or None (checked by the planner, so no worker is needed)."""
-    est = get_estimator(job.estimator.name, **job.estimator.param_dict)
+def cached_row(job: Job, cache: ResultCache, fingerprint: str, est: Estimator | None = None) -> dict[str, Any] | None:
+    """The job's row from the cache, or None (checked by the planner, so no worker is needed).
+    ``est``: the job's estimator, when the caller built it already (one per setting)."""
+    if est is None:
+        est = get_estimator(job.estimator.name, **job.estimator.param_dict)
     try:
         key = cache_key(job, est, fingerprint)
     except (OSError, ValueError):  # e.g. a missing checkpoint: the worker reports it as the job's failure
@@ -163,11 +165,11 @@ def _run_one(job: Job, trial: Trial, fingerprint: str, cache: ResultCache | None
                               "trial_tags": ",".join(trial.tags), "seen_in_training": False,
                               "data_warnings": data_warnings(trial)}
     t0 = time.perf_counter()
-    est = None
     try:
         est = get_estimator(job.estimator.name, **job.estimator.param_dict)
         # the instance's tags, not the class's: a checkpoint's window sets the look-ahead (loads it)
         tags = est.tags
+        key = cache_key(job, est, fingerprint) if cache is not None else ""
         result.update(_tag_columns(tags), tuning=est.tuning)
         seen = getattr(est, "seen_trials", None)
         result["seen_in_training"] = bool(callable(seen) and f"{trial.dataset}/{trial.name}" in seen())
@@ -196,11 +198,8 @@ def _run_one(job: Job, trial: Trial, fingerprint: str, cache: ResultCache | None
         result.update({"status": "failed", "error": reason, "duration_s": time.perf_counter() - t0,
                        **{m: math.nan for m in METRICS}})
     row = {**_base_row(job), **result, "cached": False}
-    if cache is not None and est is not None and result["status"] == STATUS_OK:
-        try:
-            problem = cache.put(cache_key(job, est, fingerprint), result)
-        except OSError as exc:  # a cache that cannot be written never fails a computed job
-            problem = f"{type(exc).__name__}: {exc}"
+    if cache is not None and result["status"] == STATUS_OK:
+        problem = cache.put(key, result)  # never raises: a full disk never fails a computed job
         if problem:
             row[CACHE_WRITE_ERROR] = problem  # the runner warns once and drops this field
     return row

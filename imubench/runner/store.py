@@ -3,7 +3,9 @@
 Every file of a run directory (its layout: :mod:`imubench.runner.rundir`) and of the cache is
 written to a temporary name and renamed, so no half-written file is ever read as a result; files
 get the mode the umask allows (not ``mkstemp``'s 0600). A write that fails raises ``OSError``
-naming the file it was writing.
+naming the file it was writing. Run-directory files are fsynced before the rename; cache entries
+are not (one fsync per job cost 0.65 s over the classical suite): after a power loss a torn
+entry fails its checksum and is recomputed.
 
 A cache entry is ``{"imubench_cache": 1, "key": KEY, "sha256": CHECKSUM, "result": {...}}``, the
 checksum over the key and the result; an entry that does not verify is ignored (recomputed) and
@@ -20,17 +22,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["ResultCache", "atomic_write_bytes", "atomic_write_text", "atomic_write_with", "default_cache_dir",
-           "file_mode"]
+from ..core.codehash import CACHE_ENV, default_cache_dir
 
-CACHE_ENV = "IMUBENCH_CACHE"
+__all__ = ["CACHE_ENV", "ResultCache", "atomic_write_bytes", "atomic_write_text", "atomic_write_with",
+           "default_cache_dir", "file_mode"]
+
 ENTRY_FORMAT = 1
-
-
-def default_cache_dir() -> Path:
-    """``$IMUBENCH_CACHE``, else ``~/.cache/imubench/results``."""
-    env = os.environ.get(CACHE_ENV)
-    return Path(env) if env else Path.home() / ".cache" / "imubench" / "results"
 
 
 def file_mode() -> int:
@@ -66,19 +63,22 @@ def atomic_write_with(path: Path, write: Callable[[str], None]) -> None:
             os.unlink(tmp)
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to a temporary file next to ``path``, fsync it, rename it to ``path``."""
+def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
+    """Write ``data`` to a temporary file next to ``path``, fsync it (``durable``), rename it to
+    ``path``. Without the fsync a crash of the machine (not of the process) can leave the file
+    empty or partly written: only for files whose checksum catches that (cache entries)."""
     def write(tmp: str) -> None:
         with open(tmp, "wb") as fh:
             fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
+            if durable:
+                fh.flush()
+                os.fsync(fh.fileno())
     atomic_write_with(path, write)
 
 
-def atomic_write_text(path: Path, text: str) -> None:
+def atomic_write_text(path: Path, text: str, durable: bool = True) -> None:
     """:func:`atomic_write_bytes` of UTF-8 text."""
-    atomic_write_bytes(path, text.encode())
+    atomic_write_bytes(path, text.encode(), durable)
 
 
 def _checksum(key: str, result: dict[str, Any]) -> str:
@@ -139,8 +139,8 @@ class ResultCache:
         """Store ``result`` under ``key``; returns None, or the reason it could not be written
         (a full or read-only disk never fails the job that computed the result)."""
         entry = {"imubench_cache": ENTRY_FORMAT, "key": key, "sha256": _checksum(key, result), "result": result}
-        try:
-            atomic_write_text(self._path(key), json.dumps(entry, default=float))
+        try:  # no fsync: a torn entry fails its checksum and is recomputed
+            atomic_write_text(self._path(key), json.dumps(entry, default=float), durable=False)
         except OSError as exc:
             return str(exc)
         return None

@@ -147,10 +147,10 @@ def test_a_cache_that_cannot_be_written_never_fails_a_job(tmp_path, monkeypatch,
     cache = tmp_path / "cache"
     real = store.atomic_write_text
 
-    def full(path, text):
+    def full(path, text, durable=True):
         if cache in path.parents:
             raise OSError(errno.ENOSPC, "No space left on device", str(path))
-        return real(path, text)
+        return real(path, text, durable)
 
     monkeypatch.setattr(store, "atomic_write_text", full)
     notes: list[str] = []

@@ -11,9 +11,9 @@ from imubench.cli import main
 from imubench.estimators.base import _REGISTRY, register_estimator
 from imubench.runner import execute as X
 from imubench.runner import executors as E
+from imubench.runner import store
 from imubench.runner.api import RunNotice
 from imubench.runner.rundir import read_metrics, write_metrics
-from imubench.runner.store import ResultCache
 
 TRIALS = "static_tilted_100hz,combined_100hz"
 
@@ -83,10 +83,12 @@ def test_task_error_is_not_a_lost_worker():
 
 
 def test_cache_write_error_never_fails_a_computed_job(tmp_path, monkeypatch, capsys):
-    def full_disk(self, key, value):
-        raise OSError(28, "No space left on device")
+    """The cache write's own guard (``ResultCache.put`` returns the reason, never raises) is the
+    only one: a full disk under it still fails no job."""
+    def full_disk(path, text, durable=True):
+        raise OSError(28, "No space left on device", str(path))
 
-    monkeypatch.setattr(ResultCache, "put", full_disk)
+    monkeypatch.setattr(store, "atomic_write_text", full_disk)
     with pytest.warns(RunNotice) as notes:
         df = imubench.run(estimators="gyro,acc", datasets="synthetic", trials=TRIALS, executor="serial",
                           out=tmp_path / "r", cache_dir=tmp_path / "cache")
