@@ -99,9 +99,10 @@ def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, exe
             log_fh.close()
     run_dir = Path(df.attrs["run_dir"])
     tables = build_tables(df, metric)
-    from ..report.plots import write_boxplots  # matplotlib only when plotting
+    from ..report.plots import write_boxplots  # matplotlib only when a figure's inputs changed
 
-    plots = write_boxplots(tables, run_dir)
+    cache_dir = df.attrs.get("cache_dir")
+    plots = write_boxplots(tables, run_dir, store=Path(cache_dir) / "plots" if cache_dir else None)
     if not quiet:
         for t in rich_tables(tables):
             print_table(console, t)

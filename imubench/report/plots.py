@@ -9,24 +9,35 @@ report, via :func:`colour_map`) clashes move to the next free slot in a fixed or
 from __future__ import annotations
 
 import hashlib
+import json
+import os
+from importlib.metadata import version
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg", force=False)
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from ..core.errors import UsageError
+from ..core.metrics import METRICS
+from ..runner.store import atomic_write_bytes
+from .tables import DAGGER, ErrorTable
 
-from ..core.errors import UsageError  # noqa: E402
-from ..core.metrics import METRICS  # noqa: E402
-from .tables import DAGGER, ErrorTable  # noqa: E402
-
-__all__ = ["estimator_colour", "colour_map", "boxplot", "boxplot_figure", "write_boxplots", "error_series",
-           "timeseries_plot", "timeseries_figure", "FIGURE_FORMATS"]
+__all__ = ["estimator_colour", "colour_map", "boxplot", "boxplot_figure", "boxplot_key", "write_boxplots",
+           "error_series", "timeseries_plot", "timeseries_figure", "FIGURE_FORMATS"]
 
 FIGURE_FORMATS = ("png", "svg", "pdf")
-_TAB20 = plt.get_cmap("tab20").colors
+#: matplotlib's "tab20" colours (a test compares them), so picking colours needs no matplotlib
+_TAB20_HEX = ("1f77b4", "aec7e8", "ff7f0e", "ffbb78", "2ca02c", "98df8a", "d62728", "ff9896", "9467bd", "c5b0d5",
+              "8c564b", "c49c94", "e377c2", "f7b6d2", "7f7f7f", "c7c7c7", "bcbd22", "dbdb8d", "17becf", "9edae5")
+_TAB20 = tuple(tuple(int(h[i:i + 2], 16) / 255 for i in (0, 2, 4)) for h in _TAB20_HEX)
 _PALETTE = tuple(_TAB20[0::2]) + tuple(_TAB20[1::2])   # the ten strong colours first, then their light twins
+
+
+def _pyplot():
+    """matplotlib's pyplot on the Agg backend, imported on the first figure (0.3 s)."""
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    return plt
 
 
 def _slot(label: str) -> int:
@@ -59,7 +70,8 @@ def _save(fig, path: str | Path) -> Path:
     if path.suffix.lower().lstrip(".") not in FIGURE_FORMATS:
         raise UsageError(f"{path}: figure format must be one of {', '.join(FIGURE_FORMATS)}")
     path.parent.mkdir(parents=True, exist_ok=True)
-    with matplotlib.rc_context({"svg.fonttype": "none"}):   # SVG text stays text (searchable)
+    plt = _pyplot()
+    with plt.rc_context({"svg.fonttype": "none"}):   # SVG text stays text (searchable)
         fig.savefig(path)
     plt.close(fig)
     return path
@@ -104,7 +116,7 @@ def boxplot_figure(table: ErrorTable, by_group: bool = False, colours: dict[str,
     else:
         groups = [None]
     width = max(4.5, 0.55 * len(cols) * len(groups) + 1.8) if by_group else max(4.5, 1.0 * len(cols) + 1.8)
-    fig, ax = plt.subplots(figsize=(min(width, 12.0), 4.4), dpi=100)
+    fig, ax = _pyplot().subplots(figsize=(min(width, 12.0), 4.4), dpi=100)
     boxes = []
     if cols:
         step = len(cols) + 1
@@ -155,13 +167,69 @@ def boxplot_figure(table: ErrorTable, by_group: bool = False, colours: dict[str,
     return fig, boxes
 
 
+def _matplotlibrc() -> list[str]:
+    """The bytes (hex) of the matplotlibrc files matplotlib would read ("" where absent)."""
+    env = os.environ.get("MATPLOTLIBRC", "")
+    config = os.environ.get("MPLCONFIGDIR") or os.path.join(os.path.expanduser("~"), ".config", "matplotlib")
+    out = []
+    for name in ("matplotlibrc", env, os.path.join(env, "matplotlibrc"), os.path.join(config, "matplotlibrc")):
+        try:
+            out.append(Path(name).read_bytes().hex() if name and Path(name).is_file() else "")
+        except OSError:
+            out.append("")
+    return out
+
+
+def boxplot_key(table: ErrorTable, by_group: bool, colours: dict[str, tuple], fmt: str) -> str:
+    """Content hash (sha256 hex) of everything :func:`boxplot` draws from: the table's per-trial
+    values, statuses, training marks and labels, the grouping, the colours, the format, this
+    module's and ``tables.py``'s source, matplotlib's version and the matplotlibrc files it
+    reads (``./matplotlibrc``, ``$MATPLOTLIBRC``, the user's)."""
+    h = hashlib.sha256()
+    rc = _matplotlibrc()
+    h.update(json.dumps([
+        2, version("matplotlib"), rc, fmt, by_group, table.dataset, table.metric, METRICS[table.metric].description,
+        table.trials, table.columns, [list(colours[c]) for c in table.columns],
+        table.trial_status.tolist(), table.trial_seen.tolist(),
+        (table.group_of, table.trial_tags) if by_group else None], default=str).encode())
+    h.update(np.ascontiguousarray(table.trial_values, dtype=float).tobytes())
+    for src in (__file__, Path(__file__).with_name("tables.py")):
+        h.update(Path(src).read_bytes())
+    return h.hexdigest()
+
+
 def write_boxplots(tables: list[ErrorTable], out_dir: str | Path, fmt: str = "png", by_group: bool = False,
-                   colours: dict | None = None) -> list[Path]:
-    """One boxplot per dataset: ``out_dir/boxplot_<dataset>_<metric>[_groups].<fmt>``."""
+                   colours: dict | None = None, store: str | Path | None = None) -> list[Path]:
+    """One boxplot per dataset: ``out_dir/boxplot_<dataset>_<metric>[_groups].<fmt>``.
+
+    ``store``: a folder of figures by :func:`boxplot_key` (``imubench run``: the result cache's
+    ``plots/``); a figure whose inputs are all unchanged is copied from there instead of drawn
+    (matplotlib is then never imported), a new one is drawn and added."""
     colours = colours or colour_map([c for t in tables for c in t.columns])
     suffix = "_groups" if by_group else ""
-    return [boxplot(t, Path(out_dir) / f"boxplot_{t.dataset}_{t.metric}{suffix}.{fmt}", by_group, colours)
-            for t in tables]
+    out = []
+    for t in tables:
+        path = Path(out_dir) / f"boxplot_{t.dataset}_{t.metric}{suffix}.{fmt}"
+        stored, data = None, None
+        if store is not None:
+            key = boxplot_key(t, by_group, colours, fmt)
+            stored = Path(store) / key[:2] / f"{key}.{fmt}"
+            try:
+                data = stored.read_bytes()
+            except OSError:  # not drawn yet (or unreadable): draw it
+                pass
+        if data:
+            atomic_write_bytes(path, data)
+            out.append(path)
+            continue
+        boxplot(t, path, by_group, colours)
+        if stored is not None:
+            try:
+                atomic_write_bytes(stored, path.read_bytes())
+            except OSError:  # a store that cannot be written only costs the next run a drawing
+                pass
+        out.append(path)
+    return out
 
 
 # -- error over time ----------------------------------------------------------------------------
@@ -209,7 +277,7 @@ def timeseries_figure(trial, estimates: dict[str, np.ndarray], metric: str, rmse
     training, marked †); ``ymax`` clips the y axis."""
     colours = colours or colour_map(estimates)
     t = trial.t - trial.t[0]
-    fig, ax = plt.subplots(figsize=(9.0, 4.0), dpi=110)
+    fig, ax = _pyplot().subplots(figsize=(9.0, 4.0), dpi=110)
     for a, b in _runs(trial.eval_mask):
         ax.axvspan(t[a], t[b - 1], color="#fdf1c7", zorder=0, linewidth=0)
     gaps = ~np.all(np.isfinite(trial.quat_ref), axis=1)

@@ -75,6 +75,16 @@ def _plain(v):
     return v.item() if hasattr(v, "item") else v
 
 
+def _missing(v) -> bool:
+    """What ``Series.dropna`` drops: None, NaN, NaT, ``pd.NA``."""
+    return pd.api.types.is_scalar(v) and bool(pd.isna(v))
+
+
+#: the per-estimator facts an :class:`ErrorTable` keeps from the rows (``column_info``)
+_INFO_KEYS = ("estimator_name", "family", "uses_mag", "estimates_heading", "causal", "lookahead_samples", "tuning",
+              "params")
+
+
 def trial_groups(tags: dict[str, list[str]], depth: int | None = None) -> tuple[dict[str, str], int]:
     """A partition of trials into groups by their leading tags; returns ({trial: group}, depth).
 
@@ -279,7 +289,10 @@ def build_tables(df: pd.DataFrame, metric: str = "inclination", by: str = "trial
         ci = {c: j for j, c in enumerate(cols)}
         trial_tags: dict[str, list[str]] = {}
         trial_warnings: dict[str, str] = {}
-        for _, r in sub.iterrows():
+        keys = [k for k in _INFO_KEYS if k in sub.columns]
+        first: dict[str, dict] = {c: {} for c in cols}
+        fs_values: dict[str, set] = {c: set() for c in cols}
+        for r in sub.to_dict("records"):  # a dict per row (iterrows builds a Series per row: 10x slower)
             i, j = ri[r["trial"]], ci[r["estimator"]]
             status[i, j] = cell_status(r, metric)
             if status[i, j] == "ok":
@@ -290,20 +303,19 @@ def build_tables(df: pd.DataFrame, metric: str = "inclination", by: str = "trial
             warning = r.get("data_warnings")
             if isinstance(warning, str) and warning:
                 trial_warnings[r["trial"]] = warning
-        info = {}
-        for c in cols:
-            rows_c = sub[sub["estimator"] == c]
             # each from the first row that has it: a job that failed before its estimator was
             # built (a trial that did not load, a lost worker) has no tags
-            info[c] = {}
-            for k in ("estimator_name", "family", "uses_mag", "estimates_heading", "causal", "lookahead_samples",
-                      "tuning", "params"):
-                if k in rows_c.columns:
-                    known = rows_c[k].dropna()
-                    if len(known):
-                        info[c][k] = _plain(known.iloc[0])
-            if "fs" in rows_c:
-                info[c]["fs_values"] = sorted({round(float(f), 3) for f in rows_c["fs"].dropna()})
+            have = first[r["estimator"]]
+            for k in keys:
+                if k not in have and not _missing(r[k]):
+                    have[k] = _plain(r[k])
+            if "fs" in r and not _missing(r["fs"]):
+                fs_values[r["estimator"]].add(round(float(r["fs"]), 3))
+        info = {}
+        for c in cols:
+            info[c] = {k: first[c][k] for k in keys if k in first[c]}
+            if "fs" in sub.columns:
+                info[c]["fs_values"] = sorted(fs_values[c])
         labels, members, group_of = _rows(trials, trial_tags, by, tags, group_depth)
         t = ErrorTable(dataset, metric, labels, cols, *_aggregate(values, status, seen, members), column_info=info,
                        by=by, trials=trials, members=members, trial_values=values, trial_status=status,

@@ -164,6 +164,24 @@ def _fingerprints(jobs: list[Job]) -> dict[str, str]:
     return out
 
 
+def _trial_sizes(jobs: list[Job]) -> dict[str, int]:
+    """Bytes of each trial's files (0 where the adapter names none): a trial's cost, roughly."""
+    out: dict[str, int] = {}
+    adapters: dict[tuple, Any] = {}
+    for job in jobs:
+        ref = job.trial
+        if ref.key in out:
+            continue
+        try:
+            akey = (ref.dataset, ref.data_root)
+            if akey not in adapters:
+                adapters[akey] = get_dataset(ref.dataset, ref.data_root)
+            out[ref.key] = sum(Path(p).stat().st_size for p in adapters[akey].trial_files(ref.name))
+        except Exception:  # noqa: BLE001 - the worker reports what is wrong with this trial
+            out[ref.key] = 0
+    return out
+
+
 def _estimator_info(specs: list[EstimatorSpec]) -> dict[str, Any]:
     info = {}
     for s in specs:
@@ -311,6 +329,9 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
     groups: dict[str, list[Job]] = {}
     for job in pending:
         groups.setdefault(job.trial.key, []).append(job)
+    # longest first (trial bytes x jobs), so no worker is left with a long trial at the end
+    sizes = _trial_sizes(pending)
+    order = sorted(groups.values(), key=lambda g: -sizes.get(g[0].trial.key, 0) * len(g))
     context = {"cache_dir": cache_dir, "fingerprints": fingerprints, "plugins": config.plugins,
                "classes": config.classes, "catalogs": config.catalogs,
                "estimates_dir": str(run_dir / ESTIMATES) if config.save_estimates else None}
@@ -330,7 +351,7 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
             progress(len(rows), len(jobs), sum(r["status"] == "failed" for r in rows.values()))
 
     report(list(rows.values()))
-    stream = execute(config.executor, list(groups.values()), context, jobs=config.jobs,
+    stream = execute(config.executor, order, context, jobs=config.jobs,
                      scheduler=config.scheduler, timeout=config.timeout)
     try:
         with _stop_on_signals():
@@ -362,6 +383,7 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
                     jobs_cached=int(df["cached"].sum()))
     save(write_manifest, run_dir, manifest)
     df.attrs["run_dir"] = str(run_dir)
+    df.attrs["cache_dir"] = cache_dir if config.cache else None  # the shared cache (plots are kept there too)
     return df
 
 

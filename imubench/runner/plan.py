@@ -4,6 +4,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import asdict, dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -106,8 +107,10 @@ class Job:
     save_estimate: bool = False
     extra: dict = field(default_factory=dict, compare=False, hash=False)
 
-    @property
+    @cached_property
     def job_id(self) -> str:
+        """16 hex digits naming the job (its estimator, parameters, label variant, trial and
+        transforms); computed once per instance (the fields are frozen)."""
         parts = [self.estimator.name, self.estimator.params, self.trial.dataset, self.trial.name]
         if LABEL_SEP in self.estimator.label:  # variants with equal parameters are still two jobs
             parts.append(self.estimator.label)
