@@ -46,6 +46,18 @@ class LazyGroup(click.Group):
             self._load(module)
         return super().list_commands(ctx)
 
+    def main(self, args=None, *rest, standalone_mode: bool = True, **extra):
+        """click's ``main``; from the command line (``args`` None: not a test's ``CliRunner``), a
+        command that finished cleanly ends the process without the interpreter's teardown
+        (:func:`~imubench.cli.common.fast_exit`)."""
+        try:
+            return super().main(args, *rest, standalone_mode=standalone_mode, **extra)
+        except SystemExit as exc:
+            if args is None and standalone_mode:
+                from .common import fast_exit
+                fast_exit(exc.code)
+            raise
+
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="imubench")

@@ -10,8 +10,11 @@ traceback; ``imubench --debug`` shows the traceback of usage errors too.
 """
 from __future__ import annotations
 
+import atexit
 import functools
+import os
 import sys
+import threading
 
 import click
 from rich.console import Console
@@ -34,6 +37,35 @@ USER_ERRORS = (UsageError, UnknownNameError, DataNotFoundError, DatasetFormatErr
 
 console = Console()
 err_console = Console(stderr=True)
+
+
+_DONE: list[bool] = []
+
+
+def exit_without_teardown() -> None:
+    """Say that the command has written and flushed everything it makes: the ``imubench``
+    process then ends with ``os._exit`` after the atexit handlers, skipping the interpreter's
+    teardown of every module (0.2-0.3 s after a warm ``imubench run``)."""
+    _DONE.append(True)
+
+
+def fast_exit(code: object) -> None:
+    """End the process now if the command called :func:`exit_without_teardown` and no other
+    thread runs: atexit handlers (logging, coverage, multiprocessing), stdout and stderr flushed,
+    then ``os._exit(code)``. Returns without doing anything otherwise."""
+    if not _DONE or threading.active_count() > 1:
+        return
+    if code is None:
+        status = 0
+    elif isinstance(code, int):
+        status = code
+    else:  # sys.exit("message") prints the message and exits 1
+        print(code, file=sys.stderr)
+        status = 1
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
 
 
 def debug_enabled() -> bool:

@@ -22,6 +22,7 @@ from .common import (
     csv_list,
     err_console,
     exit_interrupted,
+    exit_without_teardown,
     job_progress,
     plugin_option,
     run_params,
@@ -120,6 +121,7 @@ def run_cmd(estimators, datasets, trials, data_root, out, set_, params_file, exe
                   soft_wrap=True)
     for p in plots:
         console.print(f"boxplot: {shown / Path(p).name}", highlight=False, soft_wrap=True)
+    exit_without_teardown()  # every file is written and closed
     if len(failed):
         sys.exit(EXIT_JOBS_FAILED)
 

@@ -41,7 +41,7 @@ RACY_NS = 2_000_000_000
 MAX_ENTRIES = 20_000
 MEMO_FORMAT = 1
 
-_CODE_HASH: dict[Path, str] = {}
+_CODE_HASH: list[str] = []
 
 
 def default_cache_dir() -> Path:
@@ -176,9 +176,9 @@ def source_hash(root: str | os.PathLike = PACKAGE_DIR) -> str:
 
 def code_hash() -> str:
     """:func:`source_hash` of the imported package, computed once per process (16 hex digits)."""
-    if PACKAGE_DIR not in _CODE_HASH:
-        _CODE_HASH[PACKAGE_DIR] = source_hash(PACKAGE_DIR)[:16]
-    return _CODE_HASH[PACKAGE_DIR]
+    if not _CODE_HASH:
+        _CODE_HASH.append(source_hash(PACKAGE_DIR)[:16])
+    return _CODE_HASH[0]
 
 
 def _sha256_of(path: Path) -> str:

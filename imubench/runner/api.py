@@ -26,7 +26,7 @@ from ..core.errors import UsageError
 from ..core.names import canonical_name
 from ..core.plugins import load_plugins, plugin_specs
 from ..core.registry import class_target
-from ..datasets.base import get_dataset
+from ..datasets.base import dataset_class, get_dataset
 from ..datasets.config import catalogs_in_use, user_catalog_paths
 from ..estimators.base import Estimator, estimator_class, get_estimator, list_estimators, register_estimator
 from .execute import CACHE_WRITE_ERROR, cached_row, failed_row, prepare_worker
@@ -311,13 +311,17 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
     cache = ResultCache(cache_dir) if cache_dir else None
     pending: list[Job] = []
     estimators: dict[EstimatorSpec, Estimator] = {}  # one instance per setting for the cache keys
+    adapters: dict[str, type] = {}  # one adapter class per dataset
     for job in jobs:
         saved = not job.save_estimate or estimate_path(run_dir, job.trial.dataset, job.trial.name,
                                                        job.job_id).is_file()
         usable = cache is not None and saved and fingerprints[job.trial.key]
         if usable and job.estimator not in estimators:
             estimators[job.estimator] = get_estimator(job.estimator.name, **job.estimator.param_dict)
-        hit = cached_row(job, cache, fingerprints[job.trial.key], estimators[job.estimator]) if usable else None
+        if usable and job.trial.dataset not in adapters:
+            adapters[job.trial.dataset] = dataset_class(job.trial.dataset)
+        hit = (cached_row(job, cache, fingerprints[job.trial.key], estimators[job.estimator],
+                          adapters[job.trial.dataset]) if usable else None)
         if hit is not None:
             rows[job.job_id] = hit
         else:

@@ -107,11 +107,13 @@ def _base_row(job: Job) -> dict[str, Any]:
     }
 
 
-def cache_key(job: Job, est: Estimator, fingerprint: str) -> str:
+def cache_key(job: Job, est: Estimator, fingerprint: str, adapter: type | None = None) -> str:
     """The job's content address: estimator, parameters, code version (package code, declared
-    package versions, the adapter), checkpoint content (``cache_token``) and the trial's data."""
+    package versions, the adapter), checkpoint content (``cache_token``) and the trial's data.
+    ``adapter``: the trial's adapter class, when the caller looked it up already."""
     token = getattr(est, "cache_token", None)
-    version = code_version(est, dataset_class(job.trial.dataset)) + (f":{token()}" if callable(token) else "")
+    adapter = adapter or dataset_class(job.trial.dataset)
+    version = code_version(est, adapter) + (f":{token()}" if callable(token) else "")
     return ResultCache.key(job.estimator.name, job.estimator.param_dict, version, fingerprint)
 
 
@@ -136,13 +138,15 @@ def cached_result_problem(result: dict[str, Any]) -> str | None:
     return None
 
 
-def cached_row(job: Job, cache: ResultCache, fingerprint: str, est: Estimator | None = None) -> dict[str, Any] | None:
+def cached_row(job: Job, cache: ResultCache, fingerprint: str, est: Estimator | None = None,
+               adapter: type | None = None) -> dict[str, Any] | None:
     """The job's row from the cache, or None (checked by the planner, so no worker is needed).
-    ``est``: the job's estimator, when the caller built it already (one per setting)."""
+    ``est``, ``adapter``: the job's estimator and adapter class, when the caller has them (one
+    per setting, one per dataset)."""
     if est is None:
         est = get_estimator(job.estimator.name, **job.estimator.param_dict)
     try:
-        key = cache_key(job, est, fingerprint)
+        key = cache_key(job, est, fingerprint, adapter)
     except (OSError, ValueError):  # e.g. a missing checkpoint: the worker reports it as the job's failure
         return None
     hit = cache.get(key, check=cached_result_problem)

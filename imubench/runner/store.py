@@ -101,7 +101,7 @@ class ResultCache:
         return hashlib.sha256(payload.encode()).hexdigest()
 
     def _path(self, key: str) -> Path:
-        return self.root / key[:2] / f"{key}.json"
+        return Path(f"{self.root}/{key[:2]}/{key}.json")
 
     def _read(self, key: str) -> tuple[dict[str, Any] | None, str]:
         """The verified result stored under ``key``, or None and why not ("" when absent)."""
