@@ -1,0 +1,236 @@
+"""The warm path (issue 17): digests remembered by the files' stat and recomputed when a file
+changes, boxplots copied unless their inputs changed, a warm run that loads neither numba nor
+matplotlib and writes the cold run's metrics, the CLI's exit without teardown."""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import imubench
+from imubench.core import codehash
+from imubench.core.codehash import HashMemo
+from imubench.datasets.base import FINGERPRINT_SCHEME, get_dataset
+from imubench.report import build_tables, plots
+
+TRIALS = "static_tilted_100hz,combined_100hz"
+PACKAGE = Path(codehash.__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def remember_now(monkeypatch):
+    """Remember digests of files written just now (the racy window off)."""
+    monkeypatch.setattr(codehash, "RACY_NS", -1)
+
+
+def _counting(path: Path):
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    return compute, calls
+
+
+def test_a_digest_is_reused_across_processes_while_the_file_stats_the_same(tmp_path, remember_now):
+    f = tmp_path / "data.bin"
+    f.write_bytes(b"a" * 100)
+    memo = HashMemo(tmp_path / "hashes.memo")
+    compute, calls = _counting(f)
+    first = memo.digest("k", [f], compute)
+    assert memo.digest("k", [f], compute) == first and len(calls) == 1
+    memo.save()
+    again = HashMemo(tmp_path / "hashes.memo")  # a new process reads the file
+    assert again.digest("k", [f], compute) == first and len(calls) == 1
+    assert again.digest("other kind", [f], compute) == first and len(calls) == 2
+
+
+def test_touch_or_an_edit_recomputes(tmp_path, remember_now):
+    f = tmp_path / "data.bin"
+    f.write_bytes(b"a" * 100)
+    memo = HashMemo(tmp_path / "hashes.memo")
+    compute, calls = _counting(f)
+    a = memo.digest("k", [f], compute)
+    st = f.stat()
+    os.utime(f, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))  # touch: same bytes, new mtime
+    assert memo.digest("k", [f], compute) == a and len(calls) == 2
+    f.write_bytes(b"b" * 200)
+    assert memo.digest("k", [f], compute) == hashlib.sha256(b"b" * 200).hexdigest() and len(calls) == 3
+
+
+def test_same_size_and_mtime_but_other_bytes_recomputes_by_ctime(tmp_path, remember_now):
+    """The (size, mtime) memo's known hole: the bytes rewritten in place and the mtime set back.
+    The ctime (which no program can set back) and the inode are in the key too."""
+    f = tmp_path / "data.bin"
+    f.write_bytes(b"a" * 100)
+    memo = HashMemo(tmp_path / "hashes.memo")
+    compute, calls = _counting(f)
+    memo.digest("k", [f], compute)
+    before = f.stat()
+    f.write_bytes(b"b" * 100)
+    os.utime(f, ns=(before.st_atime_ns, before.st_mtime_ns))
+    after = f.stat()
+    assert (after.st_size, after.st_mtime_ns) == (before.st_size, before.st_mtime_ns)
+    if after.st_ctime_ns == before.st_ctime_ns:
+        pytest.skip("this file system's ctime did not advance between two writes")
+    assert memo.digest("k", [f], compute) == hashlib.sha256(b"b" * 100).hexdigest() and len(calls) == 2
+
+
+def test_a_file_changed_just_before_hashing_is_not_remembered(tmp_path):
+    f = tmp_path / "data.bin"
+    f.write_bytes(b"a" * 100)  # within RACY_NS: a second write in the same timestamp tick would hide
+    memo = HashMemo(tmp_path / "hashes.memo")
+    compute, calls = _counting(f)
+    memo.digest("k", [f], compute)
+    memo.digest("k", [f], compute)
+    assert len(calls) == 2
+    memo.save()
+    assert not (tmp_path / "hashes.memo").exists()
+
+
+def test_an_edited_or_damaged_memo_is_ignored(tmp_path, remember_now):
+    f = tmp_path / "data.bin"
+    f.write_bytes(b"a" * 100)
+    path = tmp_path / "hashes.memo"
+    memo = HashMemo(path)
+    compute, calls = _counting(f)
+    memo.digest("k", [f], compute)
+    memo.save()
+    data = json.loads(path.read_text())
+    (entry,) = data["entries"].values()
+    entry["digest"] = "0" * 64  # edited without its checksum
+    path.write_text(json.dumps(data))
+    assert HashMemo(path).digest("k", [f], compute) == hashlib.sha256(b"a" * 100).hexdigest()
+    path.write_bytes(b"\xff garbage")
+    assert HashMemo(path).digest("k", [f], compute) == hashlib.sha256(b"a" * 100).hexdigest()
+    assert len(calls) == 3
+
+
+def test_an_edit_to_the_code_changes_the_remembered_code_hash(tmp_path, remember_now, monkeypatch):
+    pkg = tmp_path / "src" / "imubench"
+    shutil.copytree(PACKAGE, pkg, ignore=shutil.ignore_patterns("__pycache__", "*.pt"))
+    monkeypatch.setenv(codehash.HASH_MEMO_ENV, str(tmp_path / "hashes.memo"))
+    before = codehash.source_hash(pkg)
+    assert codehash.hash_memo().computed == 1 and codehash.source_hash(pkg) == before
+    assert codehash.hash_memo().computed == 1  # remembered
+    path = pkg / "core" / "fastmetrics.py"
+    path.write_text(path.read_text() + "\n# edited\n")
+    assert codehash.source_hash(pkg) != before and codehash.hash_memo().computed == 2
+    (pkg / "core" / "new_helper.py").write_text("X = 1\n")  # a new file: another file list
+    assert codehash.source_hash(pkg) != before and codehash.hash_memo().computed == 3
+
+
+def test_a_remembered_trial_fingerprint_is_the_hash_of_its_bytes(shared_data, tmp_path, monkeypatch):
+    monkeypatch.setenv(codehash.HASH_MEMO_ENV, str(tmp_path / "hashes.memo"))
+    adapter = get_dataset("broad", shared_data)
+    name = adapter.trials()[0]
+    h = hashlib.sha256(f"{FINGERPRINT_SCHEME}|broad".encode())
+    for p in adapter.trial_files(name):
+        h.update(Path(p).name.encode())
+        h.update(Path(p).read_bytes())
+    expected = hashlib.sha256(h.hexdigest().encode())
+    expected.update(repr(sorted(adapter.options.items())).encode())
+    first = adapter.fingerprint(name)
+    computed = codehash.hash_memo().computed
+    assert first == expected.hexdigest()
+    assert adapter.fingerprint(name) == first and codehash.hash_memo().computed == computed
+
+
+# -- boxplots ----------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def cold_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("warm")
+    df = imubench.run(estimators="gyro,acc,madgwick", datasets="synthetic", trials=TRIALS, executor="serial",
+                      cache_dir=tmp / "cache", out=tmp / "cold")
+    return tmp, df
+
+
+def test_palette_is_matplotlibs_tab20():
+    import matplotlib.pyplot as plt
+    assert plots._TAB20 == tuple(tuple(c) for c in plt.get_cmap("tab20").colors)
+
+
+def test_boxplots_are_drawn_once_and_again_only_when_their_inputs_change(cold_run, tmp_path, monkeypatch):
+    _, df = cold_run
+    store = tmp_path / "plots"
+    tables = build_tables(df, "inclination")
+    (drawn,) = plots.write_boxplots(tables, tmp_path / "a", store=store)
+    (kept,) = store.rglob("*.png")
+    assert kept.read_bytes() == drawn.read_bytes()
+
+    calls = []
+    real = plots.boxplot
+    monkeypatch.setattr(plots, "boxplot", lambda *a, **k: calls.append(a) or real(*a, **k))
+    (copied,) = plots.write_boxplots(build_tables(df, "inclination"), tmp_path / "b", store=store)
+    assert not calls and copied.read_bytes() == drawn.read_bytes()
+
+    changed = df.copy()
+    changed.loc[changed.index[0], "inclination"] += 1.0  # one result changed
+    plots.write_boxplots(build_tables(changed, "inclination"), tmp_path / "c", store=store)
+    assert len(calls) == 1 and len(list(store.rglob("*.png"))) == 2
+    plots.write_boxplots(build_tables(df, "inclination"), tmp_path / "d", store=store, by_group=True)
+    plots.write_boxplots(build_tables(df, "inclination"), tmp_path / "e", store=store, fmt="svg")
+    assert len(calls) == 3
+    plots.write_boxplots(build_tables(df, "inclination"), tmp_path / "f")  # no store: always drawn
+    assert len(calls) == 4
+
+
+def test_the_warm_run_writes_the_cold_runs_metrics(cold_run):
+    tmp, cold = cold_run
+    warm = imubench.run(estimators="gyro,acc,madgwick", datasets="synthetic", trials=TRIALS, executor="serial",
+                        cache_dir=tmp / "cache", out=tmp / "warm")
+    assert warm["cached"].all() and not cold["cached"].any()
+    a = pd.read_csv(tmp / "cold" / "metrics.csv").drop(columns="cached")
+    b = pd.read_csv(tmp / "warm" / "metrics.csv").drop(columns="cached")
+    pd.testing.assert_frame_equal(a, b, check_exact=True)  # every column but `cached`, every digit
+
+
+# -- the CLI -----------------------------------------------------------------------------------
+def _cli(args, env, check=True):
+    return subprocess.run([str(Path(sys.executable).with_name("imubench")), *args], env=env, capture_output=True,
+                          text=True, timeout=600, check=check)
+
+
+def test_a_warm_cli_run_loads_neither_numba_nor_matplotlib_and_copies_its_boxplot(tmp_path):
+    env = dict(os.environ, IMUBENCH_CACHE=str(tmp_path / "cache"))
+    args = ["run", "-e", "madgwick,gyro", "-d", "synthetic", "-t", TRIALS]
+    _cli([*args, "--out", str(tmp_path / "cold")], env)
+    probe = ("import sys\nfrom click.testing import CliRunner\nfrom imubench.cli import main\n"
+             f"r = CliRunner().invoke(main, {[*args, '--out', str(tmp_path / 'warm')]!r})\n"
+             "assert r.exit_code == 0, r.output\n"
+             "print(sorted(m for m in ('numba', 'matplotlib') if m in sys.modules))\n")
+    res = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip().splitlines()[-1] == "[]"
+    png = "boxplot_synthetic_inclination.png"
+    assert (tmp_path / "warm" / png).read_bytes() == (tmp_path / "cold" / png).read_bytes()
+
+
+def test_kernels_compile_on_first_use_and_give_numbas_result():
+    probe = ("import sys, numpy as np\nimport imubench\nfrom imubench.estimators import get_estimator\n"
+             "t = imubench.load_dataset('synthetic')[0]\nest = get_estimator('madgwick')\n"
+             "assert 'numba' not in sys.modules\nq = est.estimate(t)\n"
+             "from imubench.estimators.classical import madgwick\n"
+             "k = madgwick.Madgwick.kernel\nassert 'numba' in sys.modules and k.signatures\n"
+             "print(np.abs(np.linalg.norm(q, axis=1) - 1).max() < 1e-9)\n")
+    res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "True"
+
+
+def test_the_cli_exits_with_the_runs_code_and_all_its_output(tmp_path):
+    env = dict(os.environ, IMUBENCH_CACHE=str(tmp_path / "cache"), COLUMNS="200")
+    res = _cli(["run", "-e", "madgwick", "-d", "synthetic", "-t", "static_tilted_100hz", "--timeout", "0.000001",
+                "--out", str(tmp_path / "r")], env, check=False)
+    assert res.returncode == 3, res.stderr  # a failed job
+    assert res.stdout.rstrip().endswith("boxplot: " + str(tmp_path / "r" / "boxplot_synthetic_inclination.png"))
+    assert "1 jobs (0 from cache, 1 failed)" in res.stdout
+    assert np.isnan(pd.read_csv(tmp_path / "r" / "metrics.csv")["inclination"]).all()
