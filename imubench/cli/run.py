@@ -23,6 +23,7 @@ from .common import (
     csv_list,
     err_console,
     exit_interrupted,
+    exit_without_teardown,
     job_progress,
     plugin_option,
     run_params,
@@ -102,9 +103,10 @@ def run_cmd(estimators, datasets, trials, dataset_options, data_root, out, set_,
             log_fh.close()
     run_dir = Path(df.attrs["run_dir"])
     tables = build_tables(df, metric)
-    from ..report.plots import write_boxplots  # matplotlib only when plotting
+    from ..report.plots import write_boxplots  # matplotlib only when a figure's inputs changed
 
-    plots = write_boxplots(tables, run_dir)
+    cache_dir = df.attrs.get("cache_dir")
+    plots = write_boxplots(tables, run_dir, store=Path(cache_dir) / "plots" if cache_dir else None)
     if not quiet:
         for t in rich_tables(tables):
             print_table(console, t)
@@ -122,6 +124,7 @@ def run_cmd(estimators, datasets, trials, dataset_options, data_root, out, set_,
                   soft_wrap=True)
     for p in plots:
         console.print(f"boxplot: {shown / Path(p).name}", highlight=False, soft_wrap=True)
+    exit_without_teardown()  # every file is written and closed
     if len(failed):
         sys.exit(EXIT_JOBS_FAILED)
 

@@ -21,13 +21,14 @@ from typing import Any
 
 import pandas as pd
 
+from ..core.codehash import hash_memo
 from ..core.errors import UsageError
 from ..core.names import canonical_name
 from ..core.plugins import load_plugins, plugin_specs
 from ..core.registry import class_target
-from ..datasets.base import get_dataset
+from ..datasets.base import dataset_class, get_dataset
 from ..datasets.config import catalogs_in_use, user_catalog_paths
-from ..estimators.base import Estimator, estimator_class, list_estimators, register_estimator
+from ..estimators.base import Estimator, estimator_class, get_estimator, list_estimators, register_estimator
 from .execute import CACHE_WRITE_ERROR, cached_row, failed_row, prepare_worker
 from .executors import EXECUTORS, ExecutorLost, default_jobs, execute
 from .plan import EstimatorSpec, Job, canonical_label, parse_estimator_list, plan_jobs
@@ -165,6 +166,24 @@ def _fingerprints(jobs: list[Job]) -> dict[str, str]:
     return out
 
 
+def _trial_sizes(jobs: list[Job]) -> dict[str, int]:
+    """Bytes of each trial's files (0 where the adapter names none): a trial's cost, roughly."""
+    out: dict[str, int] = {}
+    adapters: dict[tuple, Any] = {}
+    for job in jobs:
+        ref = job.trial
+        if ref.key in out:
+            continue
+        try:
+            akey = (ref.dataset, ref.data_root)
+            if akey not in adapters:
+                adapters[akey] = get_dataset(ref.dataset, ref.data_root)
+            out[ref.key] = sum(Path(p).stat().st_size for p in adapters[akey].trial_files(ref.name))
+        except Exception:  # noqa: BLE001 - the worker reports what is wrong with this trial
+            out[ref.key] = 0
+    return out
+
+
 def _estimator_info(specs: list[EstimatorSpec]) -> dict[str, Any]:
     info = {}
     for s in specs:
@@ -262,6 +281,7 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
         "n_jobs": len(jobs),
         "notes": [],
     }
+    hash_memo().save()  # the data and checkpoint hashes, for the next run
 
     def note(message: str) -> None:
         manifest["notes"].append(message)
@@ -293,11 +313,18 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
     rows: dict[str, dict] = {}
     cache = ResultCache(cache_dir) if cache_dir else None
     pending: list[Job] = []
+    estimators: dict[EstimatorSpec, Estimator] = {}  # one instance per setting for the cache keys
+    adapters: dict[str, type] = {}  # one adapter class per dataset
     for job in jobs:
         saved = not job.save_estimate or estimate_path(run_dir, job.trial.dataset, job.trial.name,
                                                        job.job_id).is_file()
         usable = cache is not None and saved and fingerprints[job.trial.key]
-        hit = cached_row(job, cache, fingerprints[job.trial.key]) if usable else None
+        if usable and job.estimator not in estimators:
+            estimators[job.estimator] = get_estimator(job.estimator.name, **job.estimator.param_dict)
+        if usable and job.trial.dataset not in adapters:
+            adapters[job.trial.dataset] = dataset_class(job.trial.dataset)
+        hit = (cached_row(job, cache, fingerprints[job.trial.key], estimators[job.estimator],
+                          adapters[job.trial.dataset]) if usable else None)
         if hit is not None:
             rows[job.job_id] = hit
         else:
@@ -309,6 +336,9 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
     groups: dict[str, list[Job]] = {}
     for job in pending:
         groups.setdefault(job.trial.key, []).append(job)
+    # longest first (trial bytes x jobs), so no worker is left with a long trial at the end
+    sizes = _trial_sizes(pending)
+    order = sorted(groups.values(), key=lambda g: -sizes.get(g[0].trial.key, 0) * len(g))
     context = {"cache_dir": cache_dir, "fingerprints": fingerprints, "plugins": config.plugins,
                "classes": config.classes, "catalogs": config.catalogs,
                "estimates_dir": str(run_dir / ESTIMATES) if config.save_estimates else None}
@@ -328,7 +358,7 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
             progress(len(rows), len(jobs), sum(r["status"] == "failed" for r in rows.values()))
 
     report(list(rows.values()))
-    stream = execute(config.executor, list(groups.values()), context, jobs=config.jobs,
+    stream = execute(config.executor, order, context, jobs=config.jobs,
                      scheduler=config.scheduler, timeout=config.timeout)
     try:
         with _stop_on_signals():
@@ -360,6 +390,7 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
                     jobs_cached=int(df["cached"].sum()))
     save(write_manifest, run_dir, manifest)
     df.attrs["run_dir"] = str(run_dir)
+    df.attrs["cache_dir"] = cache_dir if config.cache else None  # the shared cache (plots are kept there too)
     return df
 
 
