@@ -85,7 +85,9 @@ def estimators_cmd(verbose: bool, check_name: str | None, plugins) -> None:
         else:
             params = ", ".join(f"{k}={v!r}" for k, v in defaults.items())
         table.add_row(name, t.family, "9D" if t.uses_mag else "6D", "yes" if t.estimates_heading else "no",
-                      "yes" if t.causal else "no", str(t.lookahead_samples), params, *source)
+                      "yes" if t.causal else "no",
+                      f"{t.lookahead_seconds:.3g} s" if t.lookahead_seconds else str(t.lookahead_samples), params,
+                      *source)
     print_table(console, table)
 
 

@@ -43,6 +43,8 @@ class EstimatorTags:
     uses_mag: reads the magnetometer (9D). estimates_heading: its heading means something
     (9D filters); 6D filters and yaw-free networks do not. causal: uses no future samples;
     lookahead_samples: how many future samples one output needs (0 when causal).
+    lookahead_seconds: a look-ahead fixed in time instead, s (a network fed at a fixed input rate
+    whatever the trial's rate); :meth:`lookahead_for` turns either into samples of a trial.
     trainable: has a ``fit``/training path.
     """
 
@@ -51,7 +53,12 @@ class EstimatorTags:
     estimates_heading: bool = False
     causal: bool = True
     lookahead_samples: int = 0
+    lookahead_seconds: float = 0.0
     trainable: bool = False
+
+    def lookahead_for(self, fs: float) -> int:
+        """Future samples one output needs on a trial sampled at ``fs`` Hz."""
+        return max(self.lookahead_samples, math.ceil(self.lookahead_seconds * float(fs) - 1e-9))
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)

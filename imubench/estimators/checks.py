@@ -272,6 +272,9 @@ def check_params(est: Estimator) -> None:
     look = est.tags.lookahead_samples
     assert isinstance(look, int) and look >= 0, f"lookahead_samples is {look!r}, not a count of samples >= 0"
     assert not (est.tags.causal and look), f"tagged causal with lookahead_samples = {look} (causal means 0)"
+    secs = est.tags.lookahead_seconds
+    assert isinstance(secs, float) and secs >= 0.0, f"lookahead_seconds is {secs!r}, not a duration >= 0 s"
+    assert not (est.tags.causal and secs), f"tagged causal with lookahead_seconds = {secs} (causal means 0)"
     assert isinstance(type(est).tuning, str) and type(est).tuning, "tuning (how the defaults were chosen) is empty"
 
 
@@ -317,7 +320,7 @@ def check_causal(est: Estimator) -> None:
     part = tr.replace(**{k: getattr(tr, k)[:cut] for k in ("t", "gyr", "acc", "quat_ref", "eval_mask")},
                       mag=None if tr.mag is None else tr.mag[:cut])
     head = est.estimate(part)
-    keep = cut - est.tags.lookahead_samples
+    keep = cut - est.tags.lookahead_for(tr.fs)
     d = np.max(np.abs(head[:keep] - full[:keep]))
     # float32 networks batch differently for different lengths: allow rounding (≈ 0.01°)
     assert d <= CAUSAL_TOL, f"truncating the trial changes earlier outputs by {d:.2e}: not causal as tagged"
@@ -362,7 +365,7 @@ CHECKS: tuple[Check, ...] = (
     Check("check_heading_north", check_heading_north, lambda t: t.uses_mag and t.estimates_heading,
           "uses_mag and estimates_heading"),
     Check("check_mag_required", check_mag_required, lambda t: t.uses_mag, "uses_mag"),
-    Check("check_causal", check_causal, lambda t: t.causal or t.lookahead_samples > 0,
+    Check("check_causal", check_causal, lambda t: t.causal or t.lookahead_samples > 0 or t.lookahead_seconds > 0,
           "causal or a bounded lookahead"),
 )
 _BY_NAME = {c.name: c for c in CHECKS}

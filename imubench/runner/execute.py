@@ -156,10 +156,10 @@ def cached_row(job: Job, cache: ResultCache, fingerprint: str, est: Estimator | 
     return {**_base_row(job), **hit, "cached": True, "trial_fingerprint": fingerprint}
 
 
-def _tag_columns(tags: EstimatorTags) -> dict[str, Any]:
-    """The metrics row's columns that come from an estimator's tags."""
+def _tag_columns(tags: EstimatorTags, fs: float) -> dict[str, Any]:
+    """The metrics row's columns that come from an estimator's tags, on a trial at ``fs`` Hz."""
     return {"family": tags.family, "uses_mag": tags.uses_mag, "estimates_heading": tags.estimates_heading,
-            "causal": tags.causal, "lookahead_samples": tags.lookahead_samples}
+            "causal": tags.causal, "lookahead_samples": tags.lookahead_for(fs)}
 
 
 def _run_one(job: Job, trial: Trial, fingerprint: str, cache: ResultCache | None,
@@ -175,7 +175,7 @@ def _run_one(job: Job, trial: Trial, fingerprint: str, cache: ResultCache | None
         # the instance's tags, not the class's: a checkpoint's window sets the look-ahead (loads it)
         tags = est.tags
         key = cache_key(job, est, fingerprint) if cache is not None else ""
-        result.update(_tag_columns(tags), tuning=est.tuning)
+        result.update(_tag_columns(tags, trial.fs), tuning=est.tuning)
         seen = getattr(est, "seen_trials", None)
         result["seen_in_training"] = bool(callable(seen) and f"{trial.dataset}/{trial.name}" in seen())
         blocked = blocking_reason(trial, tags.uses_mag)

@@ -1,6 +1,6 @@
 """imubench estimators around the learned networks, and the pretrained RIANN.
 
-``modela``, ``modelb``, ``modelc`` (window networks, look-ahead 50 samples) and ``gru`` (causal,
+``modela``, ``modelb``, ``modelc`` (window networks, look-ahead 50 samples + stride − 1) and ``gru`` (causal,
 stateful) load a checkpoint: the weights shipped in ``imubench/estimators/learned/weights/``
 by default, or any file from ``imubench train`` (``weights=PATH``). All return unit quaternions
 sensor -> earth with ZYX yaw = 0: attitude (inclination) only, no heading. ``riann`` runs the
@@ -27,6 +27,7 @@ from ...core.trial import Sensors
 from ..base import Estimator, EstimatorTags, Param
 from .checkpoint import CheckpointError, load_checkpoint
 from .windows import (
+    RESAMPLE_LOOKAHEAD,
     from_resampled,
     interpolate_strided,
     pad_edges,
@@ -147,7 +148,9 @@ class WindowEstimator(_LearnedBase):
         "check_rotation_tracked": YAW_FREE_REASON,
     }
 
-    tags = EstimatorTags(family="learned", causal=False, lookahead_samples=50, trainable=True, estimates_heading=False)
+    #: look-ahead of the shipped window (100 samples: 50 ahead) at the default stride 2 (+1); get_tags() has the
+    #: loaded network's
+    tags = EstimatorTags(family="learned", causal=False, lookahead_samples=51, trainable=True, estimates_heading=False)
     param_help = {
         "weights": "checkpoint file, or 'shipped' for the package's weights",
         "stride": "evaluate every stride-th sample and slerp in between, samples",
@@ -165,9 +168,16 @@ class WindowEstimator(_LearnedBase):
         self.batch_size = batch_size
 
     def get_tags(self) -> EstimatorTags:
-        """The class's tags with the look-ahead of the loaded network's window (loads the checkpoint)."""
-        window = int(self._load()[0].window)
-        return dataclasses.replace(type(self).tags, lookahead_samples=window_split(window)[1])
+        """The class's tags with the look-ahead of the loaded network's window (loads the checkpoint):
+        in samples, or for a network fed at a fixed input rate in seconds (see :meth:`_estimate`)."""
+        net = self._load()[0]
+        # the window's future half, plus the next strided target that output k is slerped towards
+        look = window_split(int(net.window))[1] + int(self.stride) - 1
+        rate = float(getattr(net, "input_rate", 0.0))
+        if rate > 0:   # plus one resampled sample (slerp back to the trial clock) and the resampling filter
+            return dataclasses.replace(type(self).tags, lookahead_samples=0,
+                                       lookahead_seconds=(look + 1 + RESAMPLE_LOOKAHEAD) / rate)
+        return dataclasses.replace(type(self).tags, lookahead_samples=look)
 
     @torch.no_grad()
     def _estimate(self, s: Sensors) -> np.ndarray:

@@ -22,7 +22,8 @@ from scipy.signal import resample_poly
 
 from ...core import quat as Q
 
-__all__ = ["window_split", "pad_edges", "window_view", "strided_targets", "interpolate_strided", "window_indices",
+__all__ = ["RESAMPLE_LOOKAHEAD",
+           "window_split", "pad_edges", "window_view", "strided_targets", "interpolate_strided", "window_indices",
            "resample_signal", "from_resampled", "resampled_positions"]
 
 
@@ -71,6 +72,11 @@ def interpolate_strided(targets: np.ndarray, q_targets: np.ndarray, n: int) -> n
     j = np.clip(np.searchsorted(targets, k, side="right") - 1, 0, len(targets) - 2)
     u = (k - targets[j]) / (targets[j + 1] - targets[j])
     return Q.slerp(q_targets[j], q_targets[j + 1], u)
+
+
+#: future samples (at the lower of the two rates) that one resampled sample depends on: the half
+#: length of resample_poly's anti-aliasing filter, ``10 · max(up, down)`` samples at ``up · fs``
+RESAMPLE_LOOKAHEAD = 10
 
 
 def resample_signal(x: np.ndarray, fs: float, fs_new: float) -> tuple[np.ndarray, float]:
