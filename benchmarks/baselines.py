@@ -1,6 +1,9 @@
 """Previous code paths kept as benchmark baselines where the library no longer has them (issue 17):
 the EKF twin before the shared Joseph helper (dense 7 × 7 products of ``I − K H``), as it was at
-commit 07f1337. Never imported by the package; ``bench_speed`` times it against today's kernel."""
+commit 07f1337; the lock-step grid kernels and the grid metric pass as they were at commit
+8a0f940 (unpadded settings loop, one thread; the metric pass reordering the kernel's (N, 4, P)
+output to (P, N, 4) and walking one setting at a time with libm's ``atan2``). Never imported by
+the package; ``bench_speed`` times them against today's code."""
 from __future__ import annotations
 
 import math
@@ -8,8 +11,11 @@ import math
 import numba
 import numpy as np
 
-from imubench.estimators.classical._common import exp_half_step
+from imubench.core.fastmetrics import _grid_metrics
+from imubench.estimators.classical._common import exp_half_step, unit3
 from imubench.estimators.classical.ekf import HORIZONTAL_EPS, P0_QUAT_SIGMA
+from imubench.estimators.classical.madgwick import C45, madgwick_step
+from imubench.estimators.classical.mahony import mahony_step
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -241,3 +247,112 @@ def ekf_kernel_dense(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no 
                 out[p, k, 3] = x[3]
 
 
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def madgwick_grid_kernel_v1(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
+    """:func:`madgwick_kernel` for many settings in lock-step: the same convention, except
+    ``out`` is (N, 4, P) (structure of arrays, settings innermost). The loop over settings is
+    innermost, so the P independent dependency chains fill the vector lanes (AVX2: 4)."""
+    use_mag = mag.shape[0] > 0
+    n_set = params.shape[0]
+    beta = np.ascontiguousarray(params[:, 0])
+    mscale = np.ascontiguousarray(params[:, 1])
+    W = np.empty(n_set)
+    X = np.empty(n_set)
+    Y = np.empty(n_set)
+    Z = np.empty(n_set)
+    for s in range(starts.shape[0] - 1):
+        for p in range(n_set):
+            ew, ex, ey, ez = q0[p, s, 0], q0[p, s, 1], q0[p, s, 2], q0[p, s, 3]
+            W[p] = C45 * (ew + ez)
+            X[p] = C45 * (ex + ey)
+            Y[p] = C45 * (ey - ex)
+            Z[p] = C45 * (ez - ew)
+        for k in range(starts[s], starts[s + 1]):
+            gx, gy, gz, h = gyr[k, 0], gyr[k, 1], gyr[k, 2], dt[k]
+            ax, ay, az, ok_a = unit3(acc[k, 0], acc[k, 1], acc[k, 2])
+            mx = my = mz = 0.0
+            ok_m = False
+            if use_mag:
+                mx, my, mz, ok_m = unit3(mag[k, 0], mag[k, 1], mag[k, 2])
+            ow, ox, oy, oz = out[k, 0], out[k, 1], out[k, 2], out[k, 3]
+            for p in range(n_set):
+                w, x, y, z = madgwick_step(W[p], X[p], Y[p], Z[p], gx, gy, gz, ax, ay, az, mx, my, mz, h,
+                                           beta[p], mscale[p], ok_a, ok_m)
+                W[p] = w
+                X[p] = x
+                Y[p] = y
+                Z[p] = z
+                ow[p] = C45 * (w - z)
+                ox[p] = C45 * (x - y)
+                oy[p] = C45 * (y + x)
+                oz[p] = C45 * (z + w)
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def mahony_grid_kernel_v1(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
+    """:func:`mahony_kernel` for many settings in lock-step; ``out`` is (N, 4, P) (settings
+    innermost, see ``madgwick_grid_kernel``)."""
+    use_mag = mag.shape[0] > 0
+    n_set = params.shape[0]
+    kp = np.ascontiguousarray(params[:, 0])
+    ki = np.ascontiguousarray(params[:, 1])
+    W = np.empty(n_set)
+    X = np.empty(n_set)
+    Y = np.empty(n_set)
+    Z = np.empty(n_set)
+    IX = np.empty(n_set)
+    IY = np.empty(n_set)
+    IZ = np.empty(n_set)
+    for s in range(starts.shape[0] - 1):
+        for p in range(n_set):
+            W[p], X[p], Y[p], Z[p] = q0[p, s, 0], q0[p, s, 1], q0[p, s, 2], q0[p, s, 3]
+            IX[p] = 0.0
+            IY[p] = 0.0
+            IZ[p] = 0.0
+        for k in range(starts[s], starts[s + 1]):
+            gx, gy, gz, h = gyr[k, 0], gyr[k, 1], gyr[k, 2], dt[k]
+            ax, ay, az, ok_a = unit3(acc[k, 0], acc[k, 1], acc[k, 2])
+            mx = my = mz = 0.0
+            ok_m = False
+            if use_mag:
+                mx, my, mz, ok_m = unit3(mag[k, 0], mag[k, 1], mag[k, 2])
+            ow, ox, oy, oz = out[k, 0], out[k, 1], out[k, 2], out[k, 3]
+            for p in range(n_set):
+                w, x, y, z, ix, iy, iz = mahony_step(W[p], X[p], Y[p], Z[p], IX[p], IY[p], IZ[p], gx, gy, gz,
+                                                     ax, ay, az, mx, my, mz, h, kp[p], ki[p], ok_a, ok_m)
+                W[p] = w
+                X[p] = x
+                Y[p] = y
+                Z[p] = z
+                IX[p] = ix
+                IY[p] = iy
+                IZ[p] = iz
+                ow[p] = w
+                ox[p] = x
+                oy[p] = y
+                oz[p] = z
+
+
+@numba.njit(cache=True)
+def _settings_outermost(soa, out):  # pragma: no cover - compiled
+    """``out[p, k, c] = soa[k, c, p]``: (N, 4, P) -> (P, N, 4), reading the source in order
+    (P sequential write streams); numpy's copy of the transposed view walks the source with
+    a stride of 4P and is ~6x slower."""
+    for k in range(soa.shape[0]):
+        for c in range(4):
+            for p in range(soa.shape[2]):
+                out[p, k, c] = soa[k, c, p]
+
+
+def grid_metrics_v1(q_est, q_ref, eval_mask, metrics):
+    """The grid metric pass at commit 8a0f940 on a (P, N, 4) view of a grid kernel's (N, 4, P)
+    output: a compiled reorder to (P, N, 4), then one libm pass per setting; (P, 5) deg."""
+    from imubench.core.fastmetrics import FAST_METRICS
+
+    mask = np.ascontiguousarray(np.asarray(eval_mask, bool) & np.all(np.isfinite(q_ref), axis=1))
+    want = np.array([m in metrics for m in FAST_METRICS])
+    out, offsets = np.empty((q_est.shape[0], 5)), np.empty(q_est.shape[0])
+    aos = np.empty(q_est.shape)
+    _settings_outermost(np.asarray(q_est).transpose(1, 2, 0), aos)
+    _grid_metrics(aos, np.where(mask[:, None], q_ref, 0.0), mask, want, out, offsets)
+    return out

@@ -1,9 +1,14 @@
 """Compiled per-trial metrics: the definitions of :mod:`imubench.core.metrics` (RMSE in degrees
-over the evaluated samples with a finite reference) in one pass, for one estimate (the runner)
-or many at once (grid searches).
+over the evaluated samples with a finite reference) in one pass, for one estimate (the runner,
+:func:`evaluate_fast`) or many at once (grid searches, :func:`grid_metrics`).
 
-``core.metrics.evaluate`` stays the definition; :func:`grid_metrics` equals it to rounding
-(tested) and is what makes a 30-setting grid over 1.3 M samples take seconds.
+``core.metrics.evaluate`` stays the definition; both passes equal it to rounding (tested).
+The grid pass walks a grid kernel's (N, 4, P) output with the settings innermost, like the
+kernels, so the P settings fill the vector lanes: its angles come from :func:`atan2_pos`
+(selects and a polynomial, no libm call, within 2 ulp of ``math.atan2``) instead of libm's
+scalar ``atan2``, and chunks of settings run on threads (:mod:`imubench.core.parallel`). Every
+setting gets the same bits whatever the grid, chunk or thread count; they may differ from
+:func:`evaluate_fast`'s in the last bits (≤ 1e-13 deg, tested).
 """
 from __future__ import annotations
 
@@ -12,8 +17,9 @@ import math
 import numpy as np
 
 from .jit import njit
+from .parallel import LANES, run_chunks
 
-__all__ = ["FAST_METRICS", "grid_metrics", "evaluate_fast"]
+__all__ = ["FAST_METRICS", "grid_metrics", "evaluate_fast", "atan2_pos"]
 
 #: metric names in the order of :func:`grid_metrics`' columns
 FAST_METRICS = ("total", "heading", "inclination", "total_aligned", "total_yawfree")
@@ -128,24 +134,155 @@ def _grid_metrics(q_est, q_ref, mask, want, out, offsets):  # pragma: no cover -
             out[p, j] = r2d * math.sqrt(sums[j] / cnt) if want[j] else np.nan
 
 
-@njit()
-def _settings_outermost(soa, out):  # pragma: no cover - compiled
-    """``out[p, k, c] = soa[k, c, p]``: (N, 4, P) -> (P, N, 4), reading the source in order
-    (P sequential write streams); numpy's copy of the transposed view walks the source with
-    a stride of 4P and is ~6x slower."""
-    for k in range(soa.shape[0]):
-        for c in range(4):
-            for p in range(soa.shape[2]):
-                out[p, k, c] = soa[k, c, p]
+#: (atan(u)/u − 1)/u² as a polynomial in z = u² on |u| ≤ tan(π/8), lowest degree first (a
+#: Chebyshev fit to 40-digit values, degree 10; relative error of the atan < 2e-16)
+_ATAN_POLY = (-0.33333333333333326, 0.19999999999994086, -0.14285714284481754, 0.11111111005585772,
+              -0.0909090431754569, 0.07692179168372903, -0.06664474627546399, 0.05857954331450998,
+              -0.05084928654128961, 0.03922789786600753, -0.019183482806421463)
+_A0, _A1, _A2, _A3, _A4, _A5, _A6, _A7, _A8, _A9, _A10 = _ATAN_POLY
+TAN_PI_8 = math.tan(math.pi / 8.0)
+PI_2 = math.pi / 2.0
+PI_4 = math.pi / 4.0
+
+
+@njit(fastmath=False, error_model="numpy", inline="always")
+def atan2_pos(y, x):  # pragma: no cover - compiled
+    """``atan2(y, x)`` in [0, π/2] rad for ``y, x >= 0`` (0 for both 0), without branches or libm
+    calls so that a loop over settings vectorises: the smaller over the larger argument, reduced
+    to |u| ≤ tan(π/8) by ``atan t = π/4 + atan((t − 1)/(t + 1))``, then :data:`_ATAN_POLY`."""
+    swap = y > x
+    a = x if swap else y
+    b = y if swap else x
+    big = a > TAN_PI_8 * b
+    num = a - b if big else a
+    den = a + b if big else b
+    u = num / den
+    u = u if den > 0.0 else 0.0
+    z = u * u
+    poly = ((((((((((_A10 * z + _A9) * z + _A8) * z + _A7) * z + _A6) * z + _A5) * z + _A4) * z + _A3) * z
+              + _A2) * z + _A1) * z + _A0)
+    r = u + u * (z * poly)
+    r = r + PI_4 if big else r
+    return PI_2 - r if swap else r
+
+
+@njit(fastmath=False, error_model="numpy", inline="always")
+def _half_angle_sel(X, Y):  # pragma: no cover - compiled
+    """:func:`_half_angle` with selects instead of branches (the same bits)."""
+    r = math.sqrt(X * X + Y * Y)
+    c1 = math.sqrt(0.5 * (r + X) / r)
+    s1 = 0.5 * Y / (r * c1)
+    s2 = math.sqrt(0.5 * (r - X) / r)
+    s2 = -s2 if Y < 0.0 else s2
+    c2 = 0.5 * Y / (r * s2)
+    c = c1 if X >= 0.0 else c2
+    s = s1 if X >= 0.0 else s2
+    return (1.0 if r == 0.0 else c), (0.0 if r == 0.0 else s)
+
+
+@njit(fastmath=False, error_model="numpy", inline="always")
+def _yawfree_sel(w, x, y, z):  # pragma: no cover - compiled
+    """:func:`_yawfree` with selects instead of branches (the same bits)."""
+    c, s = _half_angle_sel(1.0 - 2.0 * (y * y + z * z), 2.0 * (w * z + x * y))
+    return (c * w + s * z, c * x + s * y, c * y - s * x, c * z - s * w)
+
+
+@njit(fastmath=False, error_model="numpy", inline="always")
+def _total_pos(w, x, y, z):  # pragma: no cover - compiled
+    return 2.0 * atan2_pos(math.sqrt(x * x + y * y + z * z), abs(w))
+
+
+@njit(fastmath=False, error_model="numpy", nogil=True)
+def _grid_metrics_soa(q, q_ref, mask, want, out, offsets, lo, hi):  # pragma: no cover - compiled
+    """The metrics of the settings ``lo:hi`` of ``q`` (N, 4, P), settings innermost, into
+    ``out[lo:hi]`` (P, 5) deg and ``offsets[lo:hi]`` rad (see :func:`grid_metrics`); ``q_ref``
+    is zero where ``mask`` is False. Releases the GIL: threads may run disjoint ``lo:hi``."""
+    n = q.shape[0]
+    m = hi - lo
+    w_tot, w_head, w_incl, w_al, w_free = want[0], want[1], want[2], want[3], want[4]
+    fin = np.zeros(m)
+    s_tot = np.zeros(m)
+    s_head = np.zeros(m)
+    s_incl = np.zeros(m)
+    s_sin = np.zeros(m)
+    s_cos = np.zeros(m)
+    s_free = np.zeros(m)
+    s_al = np.zeros(m)
+    cnt = 0
+    for k in range(n):
+        qw, qx, qy, qz = q[k, 0, lo:hi], q[k, 1, lo:hi], q[k, 2, lo:hi], q[k, 3, lo:hi]
+        for p in range(m):  # x − x is 0 for a finite x, NaN otherwise
+            fin[p] += (qw[p] - qw[p]) + (qx[p] - qx[p]) + (qy[p] - qy[p]) + (qz[p] - qz[p])
+        if not mask[k]:
+            continue
+        cnt += 1
+        rw, rx, ry, rz = q_ref[k, 0], q_ref[k, 1], q_ref[k, 2], q_ref[k, 3]
+        if w_tot:
+            for p in range(m):
+                ew, ex, ey, ez = _err(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
+                t = _total_pos(ew, ex, ey, ez)
+                s_tot[p] += t * t
+        if w_head:
+            for p in range(m):
+                ew, ex, ey, ez = _err(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
+                h = 2.0 * atan2_pos(abs(ez), abs(ew))
+                s_head[p] += h * h
+        if w_incl:
+            for p in range(m):
+                ew, ex, ey, ez = _err(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
+                i = 2.0 * atan2_pos(math.sqrt(ex * ex + ey * ey), math.sqrt(ew * ew + ez * ez))
+                s_incl[p] += i * i
+        if w_al:
+            # signed heading error ψ = 2·atan2(e_z, e_w) (e_w >= 0): sin ψ, cos ψ from the half angle
+            for p in range(m):
+                ew, ex, ey, ez = _err(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
+                r2 = ew * ew + ez * ez
+                sn = 2.0 * ew * ez / r2
+                cs = (ew * ew - ez * ez) / r2
+                s_sin[p] += sn if r2 > 0.0 else 0.0
+                s_cos[p] += cs if r2 > 0.0 else 1.0
+        if w_free:
+            bw, bx, by, bz = _yawfree(rw, rx, ry, rz)
+            for p in range(m):
+                aw, ax, ay, az = _yawfree_sel(qw[p], qx[p], qy[p], qz[p])
+                fw, fx, fy, fz = _err(aw, ax, ay, az, bw, bx, by, bz)
+                f = _total_pos(fw, fx, fy, fz)
+                s_free[p] += f * f
+    ok = np.empty(m, np.bool_)
+    for p in range(m):
+        ok[p] = fin[p] == 0.0 and cnt > 0
+    if w_al:
+        # total after removing the constant heading offset (circular mean of ψ): (c, 0, 0, −s) ⊗ e
+        ca = np.empty(m)
+        sa = np.empty(m)
+        for p in range(m):
+            ca[p], sa[p] = _half_angle(s_cos[p] / cnt, s_sin[p] / cnt) if ok[p] else (1.0, 0.0)
+        for k in range(n):
+            if not mask[k]:
+                continue
+            qw, qx, qy, qz = q[k, 0, lo:hi], q[k, 1, lo:hi], q[k, 2, lo:hi], q[k, 3, lo:hi]
+            rw, rx, ry, rz = q_ref[k, 0], q_ref[k, 1], q_ref[k, 2], q_ref[k, 3]
+            for p in range(m):
+                ew, ex, ey, ez = _err(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
+                c, s = ca[p], sa[p]
+                t = _total_pos(c * ew + s * ez, c * ex + s * ey, c * ey - s * ex, c * ez - s * ew)
+                s_al[p] += t * t
+    r2d = 180.0 / math.pi
+    for p in range(m):
+        offsets[lo + p] = math.atan2(s_sin[p], s_cos[p]) if ok[p] and w_al else np.nan
+        sums = (s_tot[p], s_head[p], s_incl[p], s_al[p], s_free[p])
+        for j in range(5):
+            out[lo + p, j] = r2d * math.sqrt(sums[j] / cnt) if ok[p] and want[j] else np.nan
 
 
 def grid_metrics(q_est: np.ndarray, q_ref: np.ndarray, eval_mask: np.ndarray,
-                 metrics: tuple[str, ...] = FAST_METRICS) -> np.ndarray:
+                 metrics: tuple[str, ...] = FAST_METRICS, threads: int | None = None) -> np.ndarray:
     """RMSE (deg) of estimates (P, N, 4) against a reference (N, 4): (P, 5) in the order of
     :data:`FAST_METRICS`, NaN in the columns not asked for in ``metrics``. Samples count where
     ``eval_mask`` and the reference is finite; a setting with any non-finite estimate row gets
     NaN everywhere (``evaluate`` would refuse it). Estimates that are a (P, N, 4) view of an
-    (N, 4, P) array (``estimate_grid`` of the lock-step kernels) are reordered by a compiled copy."""
+    (N, 4, P) array (``estimate_grid`` of the lock-step kernels) are read in place; others are
+    copied to that layout. ``threads``: default :func:`~imubench.core.parallel.grid_threads`."""
     unknown = set(metrics) - set(FAST_METRICS)
     if unknown:
         raise ValueError(f"no compiled metric {sorted(unknown)}; available: {', '.join(FAST_METRICS)}")
@@ -154,16 +291,14 @@ def grid_metrics(q_est: np.ndarray, q_ref: np.ndarray, eval_mask: np.ndarray,
     q_ref = np.ascontiguousarray(q_ref, dtype=np.float64)
     mask = np.ascontiguousarray(np.asarray(eval_mask, bool) & np.all(np.isfinite(q_ref), axis=1))
     want = np.array([m in metrics for m in FAST_METRICS])
-    out = np.empty((q_est.shape[0], len(FAST_METRICS)))
-    offsets = np.empty(q_est.shape[0])
+    n_set = q_est.shape[0]
+    out = np.empty((n_set, len(FAST_METRICS)))
+    offsets = np.empty(n_set)
     soa = np.asarray(q_est).transpose(1, 2, 0)
-    if q_est.shape[0] > 1 and soa.flags.c_contiguous and soa.dtype == np.float64:
-        # a grid kernel's (N, 4, P) output seen as (P, N, 4): one pass per setting needs its
-        # samples contiguous; the compiled copy is a small fraction of the pass
-        q_est = np.empty(q_est.shape)
-        _settings_outermost(soa, q_est)
-    q_est = np.ascontiguousarray(q_est, dtype=np.float64)
-    _grid_metrics(q_est, np.where(mask[:, None], q_ref, 0.0), mask, want, out, offsets)
+    if not (soa.flags.c_contiguous and soa.dtype == np.float64):
+        soa = np.ascontiguousarray(soa, dtype=np.float64)
+    ref = np.where(mask[:, None], q_ref, 0.0)
+    run_chunks(lambda lo, hi: _grid_metrics_soa(soa, ref, mask, want, out, offsets, lo, hi), n_set, LANES, threads)
     return out
 
 

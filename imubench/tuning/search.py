@@ -211,12 +211,18 @@ def grid_search(estimator: str, trials: Sequence[Trial], axes: Mapping[str, Sequ
     settings = expand(axes)
     errors = np.full((len(settings), len(trials), len(metrics)), np.nan)
     default_errors = np.full((len(trials), len(metrics)), np.nan)
+    # the defaults ride along as one more setting of the same call (a grid kernel gives every
+    # setting the bits of its own estimate(), tested), so a block is one kernel and one metric pass
+    runs = list(settings) + [{}]
     for j, tr in enumerate(trials):
-        default_errors[j] = _errors(tr, est.estimate_grid([tr], [{}])[0], metrics)[0]
         block = max(1, int(BLOCK_BYTES // (tr.n * 32)))
-        for a in range(0, len(settings), block):
-            q = est.estimate_grid([tr], settings[a:a + block])[0]
-            errors[a:a + block, j] = _errors(tr, q, metrics)
+        for a in range(0, len(runs), block):
+            q = est.estimate_grid([tr], runs[a:a + block])[0]
+            e = _errors(tr, q, metrics)
+            b = min(a + block, len(settings))
+            errors[a:b, j] = e[:b - a]
+            if a + block >= len(runs):
+                default_errors[j] = e[-1]
         if progress:
             progress(j + 1, len(trials), tr.key)
     return TuneResult(estimator=est.name, fixed=fixed, axes=axes, settings=settings, trials=[t.key for t in trials],

@@ -14,11 +14,16 @@ trials and many parameter settings run in a single call (grid searches)::
 - ``out`` (P, N, 4): written by the kernel; ``out[p, k]`` is the attitude after the update
   with sample ``k`` (sample 0 included), sensor -> ENU.
 
-A filter may add a *grid kernel* with the same arguments except ``out`` (N, 4, P): all
-settings stepped in lock-step, settings innermost, so that the P independent recursions fill
-the vector lanes (a single setting is one serial dependency chain that no compiler can
-vectorise). Grid and scalar kernel call one inlined step function, so they compute the same
-bits; ``estimate_grid`` hands the grid kernel's output out as (P, N, 4) views.
+A filter may add a *grid kernel* ``grid_kernel(gyr, acc, mag, dt, starts, q0, params, out, lo,
+hi)``: ``out`` (N, 4, P), the settings ``lo:hi`` stepped in lock-step, settings innermost, so
+that the independent recursions fill the vector lanes (a single setting is one serial
+dependency chain that no compiler can vectorise); it releases the GIL, and ``estimate_grid``
+runs chunks of settings on threads (:mod:`imubench.core.parallel`). Grid and scalar kernel
+call one inlined step function, so they compute the same bits; ``estimate_grid`` hands the
+grid kernel's output out as (P, N, 4) views.
+
+The sensor arrays and ``dt`` always reach the kernels read-only (a trial's arrays are), so
+each kernel is compiled, cached and loaded for one signature only.
 
 The kernels keep no state between calls and never read ``out``.
 """
@@ -32,11 +37,16 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ...core.jit import njit
+from ...core.parallel import LANES, run_chunks
 from ...core.trial import Sensors
 from ..base import Estimator, EstimatorInputError
 
 __all__ = ["CompiledFilter", "sample_periods", "initial_attitude", "quat_from_acc_mag", "check_q0", "as_bool",
-           "exp_half_step", "tilt_q0", "triad_q0", "unit3"]
+           "exp_half_step", "tilt_q0", "triad_q0", "unit3", "LANES", "NO_MAG", "read_only"]
+
+#: the magnetometer of a 6D kernel call: no rows, read-only like a trial's arrays
+NO_MAG = np.zeros((0, 3))
+NO_MAG.setflags(write=False)
 
 #: relative agreement (1 ppm) below which measured sample intervals are replaced by 1/fs
 UNIFORM_RTOL = 1e-6
@@ -187,6 +197,15 @@ def quat_from_acc_mag(acc: np.ndarray, mag: np.ndarray) -> np.ndarray:
     return np.array(triad_q0(float(a[0]), float(a[1]), float(a[2]), float(m[0]), float(m[1]), float(m[2])))
 
 
+def read_only(a: np.ndarray) -> np.ndarray:
+    """``a`` itself when read-only, else a read-only view of it (one kernel signature)."""
+    if not a.flags.writeable:
+        return a
+    v = a.view()
+    v.setflags(write=False)
+    return v
+
+
 def as_bool(v: Any) -> bool:
     """A boolean parameter; accepts the strings a command line gives ('true', 'off', '0', ...)."""
     if isinstance(v, str):
@@ -260,12 +279,13 @@ class CompiledFilter(Estimator):
         use_mag = self.use_mag
         lengths = np.array([s.n for s in sensors], dtype=np.int64)
         starts = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
-        def cat(arrs):  # one trial: no copy of contiguous float64 data
-            return np.ascontiguousarray(arrs[0] if len(arrs) == 1 else np.concatenate(arrs), dtype=np.float64)
+        def cat(arrs):  # one trial: no copy of contiguous float64 data; read-only as a trial's
+            return read_only(np.ascontiguousarray(arrs[0] if len(arrs) == 1 else np.concatenate(arrs),
+                                                  dtype=np.float64))
 
         gyr = cat([s.gyr for s in sensors])
         acc = cat([s.acc for s in sensors])
-        mag = cat([s.mag for s in sensors]) if use_mag else np.zeros((0, 3))
+        mag = cat([s.mag for s in sensors]) if use_mag else NO_MAG
         dt = cat([sample_periods(s) for s in sensors])
         rows = np.array([self.kernel_row(p) for p in params], dtype=np.float64).reshape(len(params), -1)
         q0 = np.empty((len(params), len(sensors), 4))
@@ -281,7 +301,8 @@ class CompiledFilter(Estimator):
         if self.grid_kernel is not None and len(params) > 1:
             # settings innermost: (N, 4, P), handed out as (P, N, 4) views without a copy
             soa = np.empty((int(starts[-1]), 4, len(params)))
-            self.grid_kernel(gyr, acc, mag, dt, starts, q0, rows, soa)
+            kernel = self.grid_kernel
+            run_chunks(lambda lo, hi: kernel(gyr, acc, mag, dt, starts, q0, rows, soa, lo, hi), len(params), LANES)
             return [soa[starts[j]:starts[j + 1]].transpose(2, 0, 1) for j in range(len(sensors))]
         out = np.empty((len(params), int(starts[-1]), 4))
         self.kernel(gyr, acc, mag, dt, starts, q0, rows, out)

@@ -25,7 +25,7 @@ import numpy as np
 
 from ...core.jit import njit
 from ..base import EstimatorTags, Param, register_estimator
-from ._common import Q0_STATES, CompiledFilter, as_bool, unit3
+from ._common import LANES, Q0_STATES, CompiledFilter, as_bool, unit3
 
 __all__ = ["Madgwick", "Madgwick9D", "madgwick_kernel", "madgwick_grid_kernel", "madgwick_step"]
 
@@ -130,22 +130,31 @@ def madgwick_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no c
                 out[p, k, 3] = C45 * (z + w)
 
 
-@njit(fastmath=False, error_model="numpy")
-def madgwick_grid_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
-    """:func:`madgwick_kernel` for many settings in lock-step: the same convention, except
-    ``out`` is (N, 4, P) (structure of arrays, settings innermost). The loop over settings is
-    innermost, so the P independent dependency chains fill the vector lanes (AVX2: 4)."""
+@njit(fastmath=False, error_model="numpy", nogil=True)
+def madgwick_grid_kernel(gyr, acc, mag, dt, starts, q0, params, out, lo, hi):  # pragma: no cover - compiled
+    """:func:`madgwick_kernel` for the settings ``lo:hi`` in lock-step: the same convention, except
+    ``out`` is (N, 4, P) (structure of arrays, settings innermost) and only its columns ``lo:hi``
+    are written. The loop over settings is innermost, so the independent dependency chains fill
+    the vector lanes (AVX2: 4); the state is padded to a whole number of :data:`LANES` (the pad
+    repeats the last setting and is never written out), so no setting runs in a scalar remainder
+    loop. Releases the GIL: threads may run disjoint ``lo:hi`` of one ``out``."""
     use_mag = mag.shape[0] > 0
-    n_set = params.shape[0]
-    beta = np.ascontiguousarray(params[:, 0])
-    mscale = np.ascontiguousarray(params[:, 1])
-    W = np.empty(n_set)
-    X = np.empty(n_set)
-    Y = np.empty(n_set)
-    Z = np.empty(n_set)
+    n_set = hi - lo
+    n_pad = -(-n_set // LANES) * LANES
+    beta = np.empty(n_pad)
+    mscale = np.empty(n_pad)
+    for p in range(n_pad):
+        src = lo + min(p, n_set - 1)
+        beta[p] = params[src, 0]
+        mscale[p] = params[src, 1]
+    W = np.empty(n_pad)
+    X = np.empty(n_pad)
+    Y = np.empty(n_pad)
+    Z = np.empty(n_pad)
     for s in range(starts.shape[0] - 1):
-        for p in range(n_set):
-            ew, ex, ey, ez = q0[p, s, 0], q0[p, s, 1], q0[p, s, 2], q0[p, s, 3]
+        for p in range(n_pad):
+            src = lo + min(p, n_set - 1)
+            ew, ex, ey, ez = q0[src, s, 0], q0[src, s, 1], q0[src, s, 2], q0[src, s, 3]
             W[p] = C45 * (ew + ez)
             X[p] = C45 * (ex + ey)
             Y[p] = C45 * (ey - ex)
@@ -157,14 +166,13 @@ def madgwick_grid_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma:
             ok_m = False
             if use_mag:
                 mx, my, mz, ok_m = unit3(mag[k, 0], mag[k, 1], mag[k, 2])
-            ow, ox, oy, oz = out[k, 0], out[k, 1], out[k, 2], out[k, 3]
+            for p in range(n_pad):
+                W[p], X[p], Y[p], Z[p] = madgwick_step(W[p], X[p], Y[p], Z[p], gx, gy, gz, ax, ay, az, mx, my, mz,
+                                                       h, beta[p], mscale[p], ok_a, ok_m)
+            # NWU -> ENU: (C, 0, 0, C) ⊗ q, for the real settings only
+            ow, ox, oy, oz = out[k, 0, lo:hi], out[k, 1, lo:hi], out[k, 2, lo:hi], out[k, 3, lo:hi]
             for p in range(n_set):
-                w, x, y, z = madgwick_step(W[p], X[p], Y[p], Z[p], gx, gy, gz, ax, ay, az, mx, my, mz, h,
-                                           beta[p], mscale[p], ok_a, ok_m)
-                W[p] = w
-                X[p] = x
-                Y[p] = y
-                Z[p] = z
+                w, x, y, z = W[p], X[p], Y[p], Z[p]
                 ow[p] = C45 * (w - z)
                 ox[p] = C45 * (x - y)
                 oy[p] = C45 * (y + x)

@@ -20,7 +20,7 @@ import numpy as np
 
 from ...core.jit import njit
 from ..base import EstimatorTags, Param, register_estimator
-from ._common import Q0_STATES, CompiledFilter, unit3
+from ._common import LANES, Q0_STATES, CompiledFilter, unit3
 
 __all__ = ["Mahony", "Mahony9D", "mahony_kernel", "mahony_grid_kernel", "mahony_step"]
 
@@ -103,24 +103,31 @@ def mahony_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cov
                 out[p, k, 3] = z
 
 
-@njit(fastmath=False, error_model="numpy")
-def mahony_grid_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
-    """:func:`mahony_kernel` for many settings in lock-step; ``out`` is (N, 4, P) (settings
-    innermost, see ``madgwick_grid_kernel``)."""
+@njit(fastmath=False, error_model="numpy", nogil=True)
+def mahony_grid_kernel(gyr, acc, mag, dt, starts, q0, params, out, lo, hi):  # pragma: no cover - compiled
+    """:func:`mahony_kernel` for the settings ``lo:hi`` in lock-step; ``out`` is (N, 4, P), only
+    its columns ``lo:hi`` written (settings innermost, state padded to whole :data:`LANES`; see
+    ``madgwick_grid_kernel``). Releases the GIL."""
     use_mag = mag.shape[0] > 0
-    n_set = params.shape[0]
-    kp = np.ascontiguousarray(params[:, 0])
-    ki = np.ascontiguousarray(params[:, 1])
-    W = np.empty(n_set)
-    X = np.empty(n_set)
-    Y = np.empty(n_set)
-    Z = np.empty(n_set)
-    IX = np.empty(n_set)
-    IY = np.empty(n_set)
-    IZ = np.empty(n_set)
+    n_set = hi - lo
+    n_pad = -(-n_set // LANES) * LANES
+    kp = np.empty(n_pad)
+    ki = np.empty(n_pad)
+    for p in range(n_pad):
+        src = lo + min(p, n_set - 1)
+        kp[p] = params[src, 0]
+        ki[p] = params[src, 1]
+    W = np.empty(n_pad)
+    X = np.empty(n_pad)
+    Y = np.empty(n_pad)
+    Z = np.empty(n_pad)
+    IX = np.empty(n_pad)
+    IY = np.empty(n_pad)
+    IZ = np.empty(n_pad)
     for s in range(starts.shape[0] - 1):
-        for p in range(n_set):
-            W[p], X[p], Y[p], Z[p] = q0[p, s, 0], q0[p, s, 1], q0[p, s, 2], q0[p, s, 3]
+        for p in range(n_pad):
+            src = lo + min(p, n_set - 1)
+            W[p], X[p], Y[p], Z[p] = q0[src, s, 0], q0[src, s, 1], q0[src, s, 2], q0[src, s, 3]
             IX[p] = 0.0
             IY[p] = 0.0
             IZ[p] = 0.0
@@ -131,21 +138,16 @@ def mahony_grid_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: n
             ok_m = False
             if use_mag:
                 mx, my, mz, ok_m = unit3(mag[k, 0], mag[k, 1], mag[k, 2])
-            ow, ox, oy, oz = out[k, 0], out[k, 1], out[k, 2], out[k, 3]
+            for p in range(n_pad):
+                W[p], X[p], Y[p], Z[p], IX[p], IY[p], IZ[p] = mahony_step(
+                    W[p], X[p], Y[p], Z[p], IX[p], IY[p], IZ[p], gx, gy, gz, ax, ay, az, mx, my, mz, h, kp[p], ki[p],
+                    ok_a, ok_m)
+            ow, ox, oy, oz = out[k, 0, lo:hi], out[k, 1, lo:hi], out[k, 2, lo:hi], out[k, 3, lo:hi]
             for p in range(n_set):
-                w, x, y, z, ix, iy, iz = mahony_step(W[p], X[p], Y[p], Z[p], IX[p], IY[p], IZ[p], gx, gy, gz,
-                                                     ax, ay, az, mx, my, mz, h, kp[p], ki[p], ok_a, ok_m)
-                W[p] = w
-                X[p] = x
-                Y[p] = y
-                Z[p] = z
-                IX[p] = ix
-                IY[p] = iy
-                IZ[p] = iz
-                ow[p] = w
-                ox[p] = x
-                oy[p] = y
-                oz[p] = z
+                ow[p] = W[p]
+                ox[p] = X[p]
+                oy[p] = Y[p]
+                oz[p] = Z[p]
 
 
 _MAHONY_HELP = {
