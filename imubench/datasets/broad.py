@@ -11,6 +11,7 @@ is already synchronised and aligned to the IMU by the authors: no alignment here
 from __future__ import annotations
 
 import json
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -69,6 +70,11 @@ class BroadDataset(CatalogAdapter):
                 return _check_groups(cand, doc)
         return {}
 
+    @cached_property
+    def _groups(self) -> dict[str, dict[str, Any]]:
+        """:meth:`groups`, read once per adapter (as its ``index``) rather than once per trial."""
+        return self.groups()
+
     def read_arrays(self, name: str, fmt: str | None = None) -> tuple[Path, dict[str, np.ndarray], float]:
         """The raw arrays of one trial from the chosen format, shapes checked; and the rate, Hz."""
         fmt, path = self._file(name, fmt)
@@ -102,7 +108,7 @@ class BroadDataset(CatalogAdapter):
         for key in ("imu_gyr", "imu_acc", "imu_mag"):
             check_finite(path, key, a[key])
         q, qrec = reference_quaternions(path, "opt_quat", a["opt_quat"], zero_is_missing=False)
-        info = self.groups().get(name, {})
+        info = self._groups.get(name, {})
         groups = [g for g in info.get("groups", []) if g != "all_trials"]
         n = len(q)
         meta = {**self.base_meta(name, [path]), "format": path.suffix.lstrip("."), "reference": {

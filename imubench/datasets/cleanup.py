@@ -84,13 +84,15 @@ def reference_quaternions(path: Path, field: str, q: np.ndarray, *, zero_is_miss
     if zero_is_missing:
         q[zero] = np.nan
         valid &= ~zero
-    norms = np.linalg.norm(q[valid], axis=1)
+    # |q| of every row (the sums of np.linalg.norm, without gathering the valid rows twice)
+    row_norm = np.sqrt(np.add.reduce(q * q, axis=1))
+    norms = row_norm[valid]
     dev = float(np.max(np.abs(norms - 1.0))) if len(norms) else 0.0
     if dev > norm_tol:
         k = int(np.flatnonzero(valid)[np.argmax(np.abs(norms - 1.0))])
         raise DatasetFormatError(path, field, f"not a unit quaternion: |q| = {np.linalg.norm(q[k]):.6f} at row "
                                  f"{k + row_offset} (tolerance {norm_tol})")
-    q[valid] /= norms[:, None]
+    q /= np.where(valid, row_norm, 1.0)[:, None]       # the other rows are all NaN (or inf) and stay so
     return q, {"missing_rows": int((~valid).sum()), "zero_rows": int(zero.sum()), "norm_max_dev": dev}
 
 
