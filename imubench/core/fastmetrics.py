@@ -192,6 +192,22 @@ def _total_pos(w, x, y, z):  # pragma: no cover - compiled
     return 2.0 * atan2_pos(math.sqrt(x * x + y * y + z * z), abs(w))
 
 
+@njit(fastmath=False, error_model="numpy", inline="always")
+def _row(q, k, lo, m, mp, qw, qx, qy, qz):  # pragma: no cover - compiled
+    """Sample ``k`` of the settings ``lo:lo+m`` of ``q`` (N, 4, P) into the lane buffers
+    (length ``mp``), the pad lanes repeating the last setting."""
+    for p in range(m):
+        qw[p] = q[k, 0, lo + p]
+        qx[p] = q[k, 1, lo + p]
+        qy[p] = q[k, 2, lo + p]
+        qz[p] = q[k, 3, lo + p]
+    for p in range(m, mp):
+        qw[p] = qw[m - 1]
+        qx[p] = qx[m - 1]
+        qy[p] = qy[m - 1]
+        qz[p] = qz[m - 1]
+
+
 @njit(fastmath=False, error_model="numpy", nogil=True)
 def _grid_metrics_soa(q, q_ref, mask, want, out, offsets, lo, hi):  # pragma: no cover - compiled
     """The metrics of the settings ``lo:hi`` of ``q`` (N, 4, P), settings innermost, into
@@ -199,42 +215,47 @@ def _grid_metrics_soa(q, q_ref, mask, want, out, offsets, lo, hi):  # pragma: no
     is zero where ``mask`` is False. Releases the GIL: threads may run disjoint ``lo:hi``."""
     n = q.shape[0]
     m = hi - lo
+    mp = -(-m // LANES) * LANES  # lanes padded to whole vectors (the pad repeats the last setting)
     w_tot, w_head, w_incl, w_al, w_free = want[0], want[1], want[2], want[3], want[4]
-    fin = np.zeros(m)
-    s_tot = np.zeros(m)
-    s_head = np.zeros(m)
-    s_incl = np.zeros(m)
-    s_sin = np.zeros(m)
-    s_cos = np.zeros(m)
-    s_free = np.zeros(m)
-    s_al = np.zeros(m)
+    fin = np.zeros(mp)
+    s_tot = np.zeros(mp)
+    s_head = np.zeros(mp)
+    s_incl = np.zeros(mp)
+    s_sin = np.zeros(mp)
+    s_cos = np.zeros(mp)
+    s_free = np.zeros(mp)
+    s_al = np.zeros(mp)
+    qw = np.empty(mp)
+    qx = np.empty(mp)
+    qy = np.empty(mp)
+    qz = np.empty(mp)
     cnt = 0
     for k in range(n):
-        qw, qx, qy, qz = q[k, 0, lo:hi], q[k, 1, lo:hi], q[k, 2, lo:hi], q[k, 3, lo:hi]
-        for p in range(m):  # x − x is 0 for a finite x, NaN otherwise
+        _row(q, k, lo, m, mp, qw, qx, qy, qz)
+        for p in range(mp):  # x − x is 0 for a finite x, NaN otherwise
             fin[p] += (qw[p] - qw[p]) + (qx[p] - qx[p]) + (qy[p] - qy[p]) + (qz[p] - qz[p])
         if not mask[k]:
             continue
         cnt += 1
         rw, rx, ry, rz = q_ref[k, 0], q_ref[k, 1], q_ref[k, 2], q_ref[k, 3]
         if w_tot:
-            for p in range(m):
+            for p in range(mp):
                 ew, ex, ey, ez = _err(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
                 t = _total_pos(ew, ex, ey, ez)
                 s_tot[p] += t * t
         if w_head:
-            for p in range(m):
+            for p in range(mp):
                 ew, ex, ey, ez = _err(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
                 h = 2.0 * atan2_pos(abs(ez), abs(ew))
                 s_head[p] += h * h
         if w_incl:
-            for p in range(m):
+            for p in range(mp):
                 ew, ex, ey, ez = _err(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
                 i = 2.0 * atan2_pos(math.sqrt(ex * ex + ey * ey), math.sqrt(ew * ew + ez * ez))
                 s_incl[p] += i * i
         if w_al:
             # signed heading error ψ = 2·atan2(e_z, e_w) (e_w >= 0): sin ψ, cos ψ from the half angle
-            for p in range(m):
+            for p in range(mp):
                 ew, ex, ey, ez = _err(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
                 r2 = ew * ew + ez * ez
                 sn = 2.0 * ew * ez / r2
@@ -243,26 +264,26 @@ def _grid_metrics_soa(q, q_ref, mask, want, out, offsets, lo, hi):  # pragma: no
                 s_cos[p] += cs if r2 > 0.0 else 1.0
         if w_free:
             bw, bx, by, bz = _yawfree(rw, rx, ry, rz)
-            for p in range(m):
+            for p in range(mp):
                 aw, ax, ay, az = _yawfree_sel(qw[p], qx[p], qy[p], qz[p])
                 fw, fx, fy, fz = _err(aw, ax, ay, az, bw, bx, by, bz)
                 f = _total_pos(fw, fx, fy, fz)
                 s_free[p] += f * f
-    ok = np.empty(m, np.bool_)
-    for p in range(m):
+    ok = np.empty(mp, np.bool_)
+    for p in range(mp):
         ok[p] = fin[p] == 0.0 and cnt > 0
     if w_al:
         # total after removing the constant heading offset (circular mean of ψ): (c, 0, 0, −s) ⊗ e
-        ca = np.empty(m)
-        sa = np.empty(m)
-        for p in range(m):
+        ca = np.empty(mp)
+        sa = np.empty(mp)
+        for p in range(mp):
             ca[p], sa[p] = _half_angle(s_cos[p] / cnt, s_sin[p] / cnt) if ok[p] else (1.0, 0.0)
         for k in range(n):
             if not mask[k]:
                 continue
-            qw, qx, qy, qz = q[k, 0, lo:hi], q[k, 1, lo:hi], q[k, 2, lo:hi], q[k, 3, lo:hi]
+            _row(q, k, lo, m, mp, qw, qx, qy, qz)
             rw, rx, ry, rz = q_ref[k, 0], q_ref[k, 1], q_ref[k, 2], q_ref[k, 3]
-            for p in range(m):
+            for p in range(mp):
                 ew, ex, ey, ez = _err(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
                 c, s = ca[p], sa[p]
                 t = _total_pos(c * ew + s * ez, c * ex + s * ey, c * ey - s * ex, c * ez - s * ew)

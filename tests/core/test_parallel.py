@@ -1,0 +1,114 @@
+"""Grid threads (issue 17): setting chunks start on whole vector lanes, cover every setting once,
+and any number of threads gives the same bits, for the grid kernels and the grid metric pass;
+the vectorisable atan2 of the metric pass stays within 2 ulp of libm's."""
+import math
+
+import numpy as np
+import pytest
+
+from imubench.core import parallel
+from imubench.core.fastmetrics import FAST_METRICS, atan2_pos, evaluate_fast, grid_metrics
+from imubench.core.jit import njit
+from imubench.estimators import get_estimator
+
+
+@pytest.mark.parametrize("n", [1, 3, 4, 5, 7, 8, 30, 31, 33])
+@pytest.mark.parametrize("chunks", [1, 2, 3, 8])
+def test_lane_chunks_cover_every_setting_once_on_lane_starts(n, chunks):
+    parts = parallel.lane_chunks(n, chunks, 4)
+    assert parts[0][0] == 0 and parts[-1][1] == n
+    assert all(a[1] == b[0] for a, b in zip(parts[:-1], parts[1:], strict=True))
+    assert all(lo % 4 == 0 and hi > lo for lo, hi in parts)
+    assert len(parts) == min(chunks, -(-n // 4))
+
+
+def test_run_chunks_calls_every_chunk_on_threads():
+    seen = []
+    parallel.run_chunks(lambda lo, hi: seen.append((lo, hi)), 30, 4, threads=2)
+    assert sorted(seen) == [(0, 16), (16, 30)]
+    with pytest.raises(ZeroDivisionError):
+        parallel.run_chunks(lambda lo, hi: 1 / 0, 30, 4, threads=2)
+
+
+def test_grid_threads_from_the_environment(monkeypatch):
+    monkeypatch.setenv(parallel.THREADS_ENV, "3")
+    assert parallel.grid_threads() == 3
+    monkeypatch.delenv(parallel.THREADS_ENV)
+    assert parallel.grid_threads() >= 1
+    for bad in ("0", "two"):
+        monkeypatch.setenv(parallel.THREADS_ENV, bad)
+        with pytest.raises(ValueError, match=parallel.THREADS_ENV):
+            parallel.grid_threads()
+
+
+@njit(error_model="numpy")
+def _atan2_all(y, x, out):  # pragma: no cover - compiled
+    for i in range(y.shape[0]):
+        out[i] = atan2_pos(y[i], x[i])
+
+
+def test_atan2_pos_is_within_2_ulp_of_libm():
+    rng = np.random.default_rng(3)
+    y = np.abs(rng.standard_normal(100_000)) * 10.0 ** rng.uniform(-12, 6, 100_000)
+    x = np.abs(rng.standard_normal(100_000)) * 10.0 ** rng.uniform(-12, 6, 100_000)
+    edge = [(0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0), (math.tan(math.pi / 8), 1.0), (1e-300, 1.0),
+            (1.0, 1e-300), (3.0, 4.0), (2.0 ** 0.5, 1.0)]
+    y = np.concatenate([y, [e[0] for e in edge]])
+    x = np.concatenate([x, [e[1] for e in edge]])
+    out = np.empty_like(y)
+    _atan2_all(y, x, out)
+    ref = np.arctan2(y, x)
+    assert np.all(np.abs(out - ref) <= 2 * np.spacing(np.maximum(ref, 1e-300)))
+    assert out[-len(edge)] == 0.0 and out[-len(edge) + 2] == math.pi / 2
+
+
+@pytest.fixture(scope="module")
+def grid(synthetic_trials):
+    tr = synthetic_trials[3]
+    settings = [{"beta": b} for b in np.linspace(0.0, 0.5, 31)]
+    return tr, settings
+
+
+def test_any_thread_count_gives_the_same_bits(grid, monkeypatch):
+    tr, settings = grid
+    est = get_estimator("madgwick9d")
+    runs = {}
+    for threads in ("1", "2", "3"):
+        monkeypatch.setenv(parallel.THREADS_ENV, threads)
+        q = est.estimate_grid([tr], settings)[0]
+        runs[threads] = (np.ascontiguousarray(q).view(np.int64), grid_metrics(q, tr.quat_ref, tr.eval_mask))
+    for threads in ("2", "3"):
+        assert np.array_equal(runs[threads][0], runs["1"][0])
+        assert np.array_equal(runs[threads][1], runs["1"][1], equal_nan=True)
+
+
+def test_metric_pass_bits_do_not_depend_on_the_grid_around_a_setting(grid):
+    """A setting's metrics are the same whatever its lane, chunk or grid size (the defaults ride
+    along with the grid in grid_search), and equal the runner's evaluate_fast to 1e-13 deg."""
+    tr, settings = grid
+    q = get_estimator("madgwick9d").estimate_grid([tr], settings)[0]
+    full = grid_metrics(q, tr.quat_ref, tr.eval_mask)
+    for a, b in ((0, 1), (5, 6), (3, 10), (29, 31)):
+        for threads in (1, 2):
+            part = grid_metrics(q[a:b], tr.quat_ref, tr.eval_mask, threads=threads)
+            assert np.array_equal(part, full[a:b], equal_nan=True), (a, b, threads)
+    for p in (0, 7, 30):
+        one = evaluate_fast(tr, q[p])
+        for j, m in enumerate(FAST_METRICS):
+            assert full[p, j] == pytest.approx(one[m], abs=1e-13), m
+
+
+def test_kernels_compile_one_read_only_signature(synthetic_trials):
+    """6D and 9D, one trial (a trial's read-only arrays) and several (concatenated copies):
+    one signature per kernel, so one cache entry to load."""
+    trs = synthetic_trials[:3]
+    for name in ("madgwick", "madgwick9d", "mahony", "mahony9d"):
+        est = get_estimator(name)
+        est.estimate(trs[0])
+        est.estimate_grid(trs, [{}, {}])
+        est.estimate_grid(trs[:1], [{}, {}, {}])
+    from imubench.estimators.classical import madgwick, mahony
+    for kernel in (madgwick.madgwick_kernel, madgwick.madgwick_grid_kernel, mahony.mahony_kernel,
+                   mahony.mahony_grid_kernel):
+        assert len(kernel.signatures) == 1, kernel.signatures
+        assert all(not a.mutable for a in kernel.signatures[0][:4])
