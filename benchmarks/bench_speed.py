@@ -3,14 +3,18 @@ against the scalar loop over settings, the metric pass of a grid, the EKF agains
 dense kernel, and the window models' batch size; each lever against the code path it replaced."""
 from __future__ import annotations
 
+import statistics
+import time
+
 import numpy as np
 
 import imubench
 from imubench.core import fastmetrics as FM
+from imubench.core.parallel import LANES, run_chunks
 from imubench.estimators import get_estimator
-from imubench.estimators.classical._common import initial_attitude, sample_periods
+from imubench.estimators.classical._common import NO_MAG, initial_attitude, read_only, sample_periods
 
-from .baselines import ekf_kernel_dense
+from .baselines import ekf_kernel_dense, grid_metrics_v1, madgwick_grid_kernel_v1, mahony_grid_kernel_v1
 from .common import compare, data_root
 
 TITLE = "Speed levers: estimate() overhead, grid kernels, metric pass, EKF, window-model batch"
@@ -72,55 +76,89 @@ def estimate_overhead(trials, repeats: int) -> list[dict]:
     return rows
 
 
+def _timed(candidates: dict, repeats: int) -> dict[str, dict[str, float]]:
+    """Medians of wall time and of the calling thread's CPU time (s) per candidate, run in
+    alternation after one warm-up round. CPU time is the honest figure for a one-thread candidate
+    on a shared machine (it does not count the time others hold the core); a multi-threaded
+    candidate is judged by its wall time."""
+    for fn in candidates.values():
+        fn()
+    wall: dict[str, list[float]] = {k: [] for k in candidates}
+    cpu: dict[str, list[float]] = {k: [] for k in candidates}
+    for _ in range(repeats):
+        for name, fn in candidates.items():
+            t0, c0 = time.perf_counter(), time.thread_time()
+            fn()
+            cpu[name].append(time.thread_time() - c0)
+            wall[name].append(time.perf_counter() - t0)
+    return {k: {"wall": statistics.median(wall[k]), "cpu": statistics.median(cpu[k])} for k in candidates}
+
+
 def grid_kernels(trials, repeats: int, n_set: int = 30) -> list[dict]:
+    """The scalar kernel over settings (the loop before lock-step), the previous lock-step kernel
+    (benchmarks/baselines.py: unpadded, one thread) and today's, on 1 and 2 threads; one call over
+    all trials; output bits compared with the scalar loop's."""
     rows = []
-    gyr = np.concatenate([t.gyr for t in trials])
-    acc = np.concatenate([t.acc for t in trials])
-    mag9 = np.concatenate([t.mag for t in trials])
+    cat = lambda arrs: read_only(np.concatenate(arrs))  # noqa: E731  (read-only, as estimate_grid passes them)
+    gyr, acc, mag9 = cat([t.gyr for t in trials]), cat([t.acc for t in trials]), cat([t.mag for t in trials])
     n = len(gyr)
-    dt = np.concatenate([sample_periods(t.sensors()) for t in trials])
+    dt = cat([sample_periods(t.sensors()) for t in trials])
     starts = np.concatenate([[0], np.cumsum([t.n for t in trials])]).astype(np.int64)
+    previous = {"madgwick": madgwick_grid_kernel_v1, "mahony": mahony_grid_kernel_v1}
     for name, axis in GRID_AXIS.items():
         est = get_estimator(name)
-        mag = mag9 if est.use_mag else np.zeros((0, 3))
+        mag = mag9 if est.use_mag else NO_MAG
         settings = [{axis: v} for v in np.linspace(0.01, 0.3 if axis == "beta" else 3.0, n_set)]
         prm = np.array([est.kernel_row({**est.get_params(), **s}) for s in settings])
         q0 = np.stack([np.stack([initial_attitude(t.sensors(), est.use_mag) for t in trials])] * n_set)
-        aos, soa = np.empty((n_set, n, 4)), np.empty((n, 4, n_set))
-        t = compare({"scalar": lambda: est.kernel(gyr, acc, mag, dt, starts, q0, prm, aos),
-                     "lock-step": lambda: est.grid_kernel(gyr, acc, mag, dt, starts, q0, prm, soa)}, repeats=repeats)
-        same = bool(np.array_equal(aos.view(np.int64), np.ascontiguousarray(soa.transpose(2, 0, 1)).view(np.int64)))
-        upd = n_set * n
+        aos = np.empty((n_set, n, 4))
+        soa = {k: np.empty((n, 4, n_set)) for k in ("previous", "1 thread", "2 threads")}
+        old = previous[name.replace("9d", "")]
+
+        def now(threads, out, est=est, mag=mag, prm=prm, q0=q0):
+            run_chunks(lambda lo, hi: est.grid_kernel(gyr, acc, mag, dt, starts, q0, prm, out, lo, hi), n_set, LANES,
+                       threads)
+        t = _timed({"scalar": lambda: est.kernel(gyr, acc, mag, dt, starts, q0, prm, aos),
+                    "previous": lambda: old(gyr, acc, mag, dt, starts, q0, prm, soa["previous"]),
+                    "1 thread": lambda: now(1, soa["1 thread"]), "2 threads": lambda: now(2, soa["2 threads"])},
+                   repeats)
+        ref = aos.view(np.int64)
+        same = all(np.array_equal(np.ascontiguousarray(v.transpose(2, 0, 1)).view(np.int64), ref) for v in soa.values())
+        upd = n_set * n / 1e6
         rows.append({"filter": name, "settings": n_set, "samples": n,
-                     "scalar loop M updates/s": upd / t["scalar"]["median_s"] / 1e6,
-                     "lock-step M updates/s": upd / t["lock-step"]["median_s"] / 1e6,
-                     "speed-up": t["scalar"]["median_s"] / t["lock-step"]["median_s"], "bit-identical": same})
+                     "scalar loop M/s (cpu)": upd / t["scalar"]["cpu"],
+                     "previous lock-step M/s (cpu)": upd / t["previous"]["cpu"],
+                     "1 thread M/s (cpu)": upd / t["1 thread"]["cpu"],
+                     "1 thread M/s (wall)": upd / t["1 thread"]["wall"],
+                     "2 threads M/s (wall)": upd / t["2 threads"]["wall"],
+                     "1 thread / scalar": t["scalar"]["cpu"] / t["1 thread"]["cpu"],
+                     "1 thread / previous": t["previous"]["cpu"] / t["1 thread"]["cpu"],
+                     "2 / 1 threads (wall)": t["1 thread"]["wall"] / t["2 threads"]["wall"], "bit-identical": same})
     return rows
 
 
 def metric_pass(trials, repeats: int, n_set: int = 30) -> list[dict]:
+    """The metric pass of a 30-setting grid over the trials' lock-step output: the previous pass
+    (benchmarks/baselines.py: reorder, one libm pass per setting) and today's settings-innermost
+    pass on 1 and 2 threads; the largest difference between the two (deg)."""
     est = get_estimator("madgwick")
     metrics = ("inclination", "total_aligned")
-    want = np.array([m in metrics for m in FM.FAST_METRICS])
-    rows = []
-    for tr in trials[:3]:
-        view = est.estimate_grid([tr], [{"beta": b} for b in np.linspace(0.01, 0.3, n_set)])[0]
-        mask = np.ascontiguousarray(tr.eval_mask & np.all(np.isfinite(tr.quat_ref), axis=1))
-        ref = np.where(mask[:, None], tr.quat_ref, 0.0)
-
-        def previous():
-            out, off = np.empty((n_set, 5)), np.empty(n_set)
-            FM._grid_metrics(np.ascontiguousarray(view), ref, mask, want, out, off)
-            return out
-        t = compare({"previous": previous, "now": lambda: FM.grid_metrics(view, tr.quat_ref, tr.eval_mask, metrics)},
-                    repeats=repeats)
-        same = bool(np.array_equal(previous(), FM.grid_metrics(view, tr.quat_ref, tr.eval_mask, metrics),
-                                   equal_nan=True))
-        rows.append({"trial": tr.name, "settings": n_set, "samples": tr.n,
-                     "numpy copy + pass s": t["previous"]["median_s"],
-                     "compiled reorder + pass s": t["now"]["median_s"],
-                     "speed-up": t["previous"]["median_s"] / t["now"]["median_s"], "identical": same})
-    return rows
+    views = [(tr, est.estimate_grid([tr], [{"beta": b} for b in np.linspace(0.01, 0.3, n_set)])[0]) for tr in trials]
+    t = _timed({"previous": lambda: [grid_metrics_v1(v, tr.quat_ref, tr.eval_mask, metrics) for tr, v in views],
+                "1 thread": lambda: [FM.grid_metrics(v, tr.quat_ref, tr.eval_mask, metrics, threads=1)
+                                     for tr, v in views],
+                "2 threads": lambda: [FM.grid_metrics(v, tr.quat_ref, tr.eval_mask, metrics, threads=2)
+                                      for tr, v in views]}, repeats)
+    cols = [FM.FAST_METRICS.index(m) for m in metrics]
+    diff = max(float(np.nanmax(np.abs(grid_metrics_v1(v, tr.quat_ref, tr.eval_mask, metrics)[:, cols]
+                                      - FM.grid_metrics(v, tr.quat_ref, tr.eval_mask, metrics)[:, cols])))
+               for tr, v in views)
+    work = n_set * sum(tr.n for tr, _ in views) / 1e6
+    return [{"trials": len(views), "settings": n_set, "samples": sum(tr.n for tr, _ in views),
+             "previous M/s (cpu)": work / t["previous"]["cpu"], "1 thread M/s (cpu)": work / t["1 thread"]["cpu"],
+             "2 threads M/s (wall)": work / t["2 threads"]["wall"],
+             "1 thread / previous": t["previous"]["cpu"] / t["1 thread"]["cpu"],
+             "2 / 1 threads (wall)": t["1 thread"]["wall"] / t["2 threads"]["wall"], "max |Δ| deg": diff}]
 
 
 def ekf(trials, repeats: int) -> list[dict]:
@@ -169,57 +207,128 @@ def window_batch(trials, repeats: int, quick: bool) -> list[dict]:
     return rows
 
 
-def tune_wall(repeats: int) -> list[dict]:
-    """`imubench tune` as a user runs it (a new process: imports, data loading, numba's on-disk cache)."""
+_TUNE_ARGS = ["tune", "--estimators", "madgwick", "--datasets", "broad", "--grid", "beta=0.01:0.30:30"]
+
+#: run in a new process: the phases of `imubench tune` (what the CLI does, timed step by step)
+_PHASES = """
+import json, sys, time
+T = lambda: (time.perf_counter(), time.process_time())
+m = [T()]
+import imubench.cli.tune
+m.append(T())
+import imubench
+trials = imubench.load_dataset("broad", data_root=sys.argv[1])
+m.append(T())
+from imubench.estimators.classical._common import tilt_q0
+tilt_q0(0.0, 0.0, 1.0)
+m.append(T())
+import imubench.tuning.search as S
+from imubench.estimators.base import Estimator
+spent = {"kernel": 0.0, "metric": 0.0}
+def timed(fn, key):
+    def run(*a, **k):
+        t = time.perf_counter()
+        try:
+            return fn(*a, **k)
+        finally:
+            spent[key] += time.perf_counter() - t
+    return run
+Estimator.estimate_grid = timed(Estimator.estimate_grid, "kernel")
+S._errors = timed(S._errors, "metric")
+S.grid_search("madgwick", trials, {"beta": [0.01 + 0.01 * i for i in range(30)]})
+m.append(T())
+names = ["imports (cli, tune, numpy, numba, pandas via report)", "loading 24 BROAD trials",
+         "numba start-up (first cached kernel)", "grid search"]
+rows = [{"phase": n, "wall s": b[0] - a[0], "cpu s": b[1] - a[1]} for n, a, b in zip(names, m[:-1], m[1:])]
+rows += [{"phase": "  of which grid kernels (estimate_grid)", "wall s": spent["kernel"], "cpu s": None},
+         {"phase": "  of which metric pass", "wall s": spent["metric"], "cpu s": None}]
+print(json.dumps(rows))
+"""
+
+
+def tune_wall(repeats: int) -> tuple[list[dict], list[dict]]:
+    """`imubench tune` as a user runs it (a new process: imports, data loading, numba's on-disk
+    cache), 1 and 2 grid threads in alternation; and the phases of one run (median per phase)."""
+    import json
+    import os
     import subprocess
     import sys
-    import time
 
     root = data_root()
     if root is None:
-        return []
-    cmd = [sys.executable, "-c", "from imubench.cli import main; main()", "tune", "--estimator", "madgwick",
-           "--datasets", "broad",
-           "--grid", "beta=0.01:0.30:30", "--data-root", str(root)]
-    subprocess.run(cmd, check=True, capture_output=True)          # warm numba's cache
-    walls = []
-    for _ in range(max(1, repeats - 2)):
-        t0 = time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True)
-        walls.append(time.perf_counter() - t0)
-    return [{"command": "imubench tune --estimator madgwick --datasets broad --grid beta=0.01:0.30:30",
-             "runs": len(walls), "median wall s": float(np.median(walls)), "min wall s": min(walls)}]
+        return [], []
+    cmd = [sys.executable, "-c", "from imubench.cli import main; main()", *_TUNE_ARGS, "--data-root", str(root)]
+    env = {k: dict(os.environ, IMUBENCH_THREADS=k) for k in ("1", "2")}
+    subprocess.run(cmd, check=True, capture_output=True, env=env["2"])          # warm numba's cache
+    walls: dict[str, list[float]] = {"1": [], "2": []}
+    phases = []
+    for _ in range(max(3, repeats)):
+        for k in ("1", "2"):
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True, env=env[k])
+            walls[k].append(time.perf_counter() - t0)
+        out = subprocess.run([sys.executable, "-c", _PHASES, str(root)], check=True, capture_output=True,
+                             text=True, env=env["2"]).stdout
+        phases.append(json.loads(out.strip().splitlines()[-1]))
+    rows = [{"command": "imubench " + " ".join(_TUNE_ARGS), "grid threads": int(k), "runs": len(v),
+             "median wall s": statistics.median(v), "min wall s": min(v)} for k, v in walls.items()]
+    breakdown = [{"phase": r["phase"], "median wall s": statistics.median(p[i]["wall s"] for p in phases),
+                  "median cpu s": (statistics.median(p[i]["cpu s"] for p in phases) if r["cpu s"] is not None
+                                   else None)} for i, r in enumerate(phases[0])]
+    return rows, breakdown
+
+
+def _load() -> str:
+    """The 1-, 5- and 15-minute load averages (the machine state the numbers were taken in)."""
+    import os
+    return ", ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
 def run(quick: bool = False) -> dict:
     trials, src = _trials(quick)
     repeats = 1 if quick else 5
+    load_before = _load()
     tables = {
         f"estimate() against its raw kernel, {src} (sum over the trials)": estimate_overhead(trials, repeats),
-        f"Parameter grids: lock-step kernel against the scalar loop over settings, {src} in one call":
-            grid_kernels(trials, repeats),
-        "Metric pass of a 30-setting grid (inclination, total_aligned) on a lock-step kernel's output":
-            metric_pass(trials, repeats),
+        f"Parameter grids, 30 settings: scalar loop over settings, previous lock-step kernel and today's on 1 "
+        f"and 2 threads, {src} in one call (M filter updates/s)": grid_kernels(trials, repeats),
+        f"Metric pass of a 30-setting grid (inclination, total_aligned) on the lock-step output, {src} "
+        f"(M sample-settings/s)": metric_pass(trials, repeats),
         f"EKF twin against its previous dense kernel (benchmarks/baselines.py), {src}": ekf(trials, repeats),
         "Models A/B/C: windows per forward pass (stride 2, one torch thread)": window_batch(trials, repeats, quick),
     }
     if not quick:
-        tables["`imubench tune`, 30 β × 24 BROAD trials, new process, warm numba cache"] = tune_wall(repeats)
+        wall, phases = tune_wall(repeats)
+        tables["`imubench tune`, 30 β × 24 BROAD trials, new process, warm numba cache"] = wall
+        tables["`imubench tune`: where the time goes (2 grid threads, one new process per run, medians)"] = phases
     notes = [
         "C-contiguous trials: the Trial schema copies every array to C order once, at construction; before, "
         "BROAD's MAT/HDF5 arrays were Fortran-ordered and estimate() copied them on every call ('previous').",
         "initial attitude in compiled scalar code (tilt bit-identical, TRIAD to 2 ulp) instead of ~15 numpy calls.",
         "lock-step grid kernels: all settings stepped together, settings innermost, error_model='numpy' "
         "(no zero-division branch), the per-setting gradient threshold as a select; one inlined step function "
-        "shared with the scalar kernel, so the output is bit-identical (column 'bit-identical').",
-        "metric pass: a grid kernel's (N, 4, P) output is reordered by a compiled copy (numpy's copy of the "
-        "transposed view is several times slower); the per-setting pass is unchanged (same bits).",
+        "shared with the scalar kernel, so the output is bit-identical (column 'bit-identical'). Today's kernel "
+        "pads its state to whole AVX2 vectors (4 settings; before, 30 settings ran 28 in vectors and 2 in a scalar "
+        "remainder loop that cost as much as 2 vector steps) and releases the GIL, so threads run chunks of "
+        "settings that start on whole vectors: the same bits on any number of threads (tested).",
+        "metric pass: today's walks the kernel's (N, 4, P) output in place with the settings innermost, padded to "
+        "whole vectors, with a polynomial atan2 (selects only, within 2 ulp of libm, tested) where the previous "
+        "pass reordered the output and called libm's scalar atan2 twice per sample and setting; chunks of "
+        "settings run on threads. Its results differ from the previous pass's by the 'max |Δ| deg' column "
+        "(rounding) and never with the thread count or a setting's place in the grid (tested).",
+        "`imubench tune`: the defaults are one more setting of the grid call (one kernel and one metric pass per "
+        "trial, no scalar-kernel load), the kernels see read-only inputs only (one compiled signature each: "
+        "before, 6D calls passed a writable empty magnetometer, 9D the trial's read-only one, so the same kernel "
+        "was compiled and loaded twice), BROAD's trials.json is read once per load instead of once per trial "
+        "and the reference quaternions are normalised in one pass (identical trials).",
         "EKF: one Joseph-update helper for both updates that skips the identity and zero blocks of I − K H "
         "(H is zero in the bias columns); 6D bit-identical, 9D to 1e-14, filterpy twin to 1e-9 (tests).",
         "window models: 256 windows per forward pass instead of 2048 (the large batch's activations cost "
         "~10^5 minor page faults per call); identical output.",
-        "all ratios: medians of runs in alternation in one process; the machine was heavily loaded "
-        "(load average 7-14 on 2 cores) when these numbers were taken, so absolute rates are far below an idle "
-        "machine's and the ratios are noisy.",
+        "all ratios: medians of runs in alternation in one process; '(cpu)' columns are the calling thread's CPU "
+        "time (what a one-thread candidate costs whoever else holds the core), '(wall)' columns wall time. "
+        f"Machine state: load average {load_before} (1, 5, 15 min) before and {_load()} after this benchmark, "
+        "on 2 cores, with a training run keeping one core busy throughout: wall times, and above all the "
+        "2-thread figures, are far from an idle machine's.",
     ]
     return {"title": TITLE, "description": __doc__.strip().splitlines()[0], "tables": tables, "notes": notes}
