@@ -328,7 +328,7 @@ def run(quick: bool = False) -> dict:
         "all ratios: medians of runs in alternation in one process; '(cpu)' columns are the calling thread's CPU "
         "time (what a one-thread candidate costs whoever else holds the core), '(wall)' columns wall time. "
         f"Machine state: load average {load_before} (1, 5, 15 min) before and {_load()} after this benchmark, "
-        "on 2 cores, with a training run keeping one core busy throughout: wall times, and above all the "
-        "2-thread figures, are far from an idle machine's.",
+        "on 2 cores shared with training runs and other sessions' test suites: wall times, and above all the "
+        "2-thread figures, are far from an idle machine's; compare the (cpu) columns and the ratios.",
     ]
     return {"title": TITLE, "description": __doc__.strip().splitlines()[0], "tables": tables, "notes": notes}
