@@ -18,7 +18,7 @@ LANES = 4
 
 #: environment variable: threads for grid kernels and metric passes (default: usable CPUs)
 THREADS_ENV = "IMUBENCH_THREADS"
-_POOL: dict[int, ThreadPoolExecutor] = {}
+_POOL: dict[tuple[int, int], ThreadPoolExecutor] = {}
 
 
 def grid_threads() -> int:
@@ -52,11 +52,15 @@ def run_chunks(fn: Callable[[int, int], None], n: int, lanes: int, threads: int 
     (``threads`` default :func:`grid_threads`); in the calling thread when one chunk.
     ``fn`` must write disjoint outputs per chunk (and release the GIL to run in parallel)."""
     parts = lane_chunks(n, threads or grid_threads(), lanes)
-    if len(parts) == 1:
-        fn(*parts[0])
+    if len(parts) <= 1:
+        for lo, hi in parts:
+            fn(lo, hi)
         return
-    pool = _POOL.get(len(parts))
+    # one pool per process and size: a forked child (a runner worker) must not inherit a pool
+    # whose threads exist only in its parent
+    key = (os.getpid(), len(parts))
+    pool = _POOL.get(key)
     if pool is None:
-        pool = _POOL[len(parts)] = ThreadPoolExecutor(max_workers=len(parts), thread_name_prefix="imubench-grid")
+        pool = _POOL[key] = ThreadPoolExecutor(max_workers=len(parts), thread_name_prefix="imubench-grid")
     for fut in [pool.submit(fn, lo, hi) for lo, hi in parts]:
         fut.result()

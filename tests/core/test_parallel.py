@@ -26,8 +26,26 @@ def test_run_chunks_calls_every_chunk_on_threads():
     seen = []
     parallel.run_chunks(lambda lo, hi: seen.append((lo, hi)), 30, 4, threads=2)
     assert sorted(seen) == [(0, 16), (16, 30)]
+    parallel.run_chunks(lambda lo, hi: seen.append((lo, hi)), 0, 4, threads=2)   # nothing to do
+    assert len(seen) == 2
     with pytest.raises(ZeroDivisionError):
         parallel.run_chunks(lambda lo, hi: 1 / 0, 30, 4, threads=2)
+
+
+def test_a_forked_child_gets_its_own_pool():
+    """A runner worker forked after a grid ran in its parent must not wait on the parent's threads."""
+    import multiprocessing
+
+    parallel.run_chunks(lambda lo, hi: None, 30, 4, threads=2)
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(1) as pool:
+        assert pool.apply_async(_chunks_in_child).get(timeout=60) == [(0, 16), (16, 30)]
+
+
+def _chunks_in_child():
+    seen = []
+    parallel.run_chunks(lambda lo, hi: seen.append((lo, hi)), 30, 4, threads=2)
+    return sorted(seen)
 
 
 def test_grid_threads_from_the_environment(monkeypatch):
