@@ -32,6 +32,10 @@ _TAB20 = tuple(tuple(int(h[i:i + 2], 16) / 255 for i in (0, 2, 4)) for h in _TAB
 _PALETTE = tuple(_TAB20[0::2]) + tuple(_TAB20[1::2])   # the ten strong colours first, then their light twins
 
 
+#: the code a boxplot is drawn by (part of its key): this module and the tables it draws from
+PLOTS_SOURCE = Path(__file__).resolve()
+TABLES_SOURCE = PLOTS_SOURCE.with_name("tables.py")
+
 def _pyplot():
     """matplotlib's pyplot on the Agg backend, imported on the first figure (0.3 s)."""
     import matplotlib
@@ -193,8 +197,8 @@ def boxplot_key(table: ErrorTable, by_group: bool, colours: dict[str, tuple], fm
         table.trial_status.tolist(), table.trial_seen.tolist(),
         (table.group_of, table.trial_tags) if by_group else None], default=str).encode())
     h.update(np.ascontiguousarray(table.trial_values, dtype=float).tobytes())
-    for src in (__file__, Path(__file__).with_name("tables.py")):
-        h.update(Path(src).read_bytes())
+    for src in (PLOTS_SOURCE, TABLES_SOURCE):
+        h.update(src.read_bytes())
     return h.hexdigest()
 
 
