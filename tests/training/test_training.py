@@ -218,6 +218,7 @@ def test_tune_malloc_keeps_freed_memory():
             "def step():\n"
             "    net.zero_grad(set_to_none=True)\n"
             "    net(acc, gyr, fs).sum().backward()\n"
+            "    torch.ones(1 << 24).sum()\n"    # 64 MiB: above glibc's largest dynamic mmap threshold
             "step()\n"
             "f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
             "for _ in range(5):\n"
@@ -229,7 +230,10 @@ def test_tune_malloc_keeps_freed_memory():
                              check=True).stdout.split()
         assert out[0] == "True"
         faults[flag] = int(out[1])
-    assert faults["1"] * 4 < faults["0"]      # measured: 32 562 -> 2 993 minor faults over 5 steps
+    # without: every step maps (and faults in) the 64 MiB block anew, 16 384 pages; measured 5 steps:
+    # 101 800-113 200 faults without, 1 100-1 900 with (the network's own faults alone varied from
+    # 7 600 to 32 600 without: too close to 4x 2 900 to be a stable test)
+    assert faults["1"] * 4 < faults["0"]
 
 
 def test_fixed_input_rate_trains_and_estimates_on_the_resampled_clock(tmp_path, moving_trial):

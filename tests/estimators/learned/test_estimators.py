@@ -47,7 +47,8 @@ def test_estimate_every_sample_from_checkpoint(arch, tiny, tmp_path, moving_tria
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-6)
     np.testing.assert_allclose(Q.heading(q), 0.0, atol=1e-4)
     assert est.tags.family == "learned" and not est.tags.estimates_heading
-    assert est.tags.lookahead_samples == (0 if arch in ("gru", "grucf") else 10)  # tiny window 20 -> 10 ahead
+    # tiny window 20: 10 ahead, + 1 for the next estimate at the default stride 2
+    assert est.tags.lookahead_samples == (0 if arch in ("gru", "grucf") else 11)
     assert est.seen_trials() == {"synthetic/x"} and "synthetic/x" in est.seen_trials()
     assert est.saw_trial("synthetic/x") and not est.saw_trial("synthetic/y")
 
