@@ -413,8 +413,8 @@ def run(quick: bool = False) -> dict:
         "convolution and torch's Mish (bit-identical weights).",
         "all ratios: medians of runs in alternation in one process; '(cpu)' columns are the calling thread's CPU "
         "time (what a one-thread candidate costs whoever else holds the core), '(wall)' columns wall time. "
-        f"Machine state: load average {load_before} (1, 5, 15 min) before and {_load()} after this benchmark, "
-        "on 2 cores shared with training runs and other sessions' test suites: wall times, and above all the "
-        "2-thread figures, are far from an idle machine's; compare the (cpu) columns and the ratios.",
+        f"Machine state: load average {load_before} (1, 5, 15 min) before and {_load()} after this benchmark "
+        "on 2 cores: a load above 1 during a one-thread measurement, or above 2 during a two-thread one, means "
+        "other processes shared the cores (compare the (cpu) columns and the ratios then).",
     ]
     return {"title": TITLE, "description": __doc__.strip().splitlines()[0], "tables": tables, "notes": notes}
