@@ -143,20 +143,32 @@ def _run_id(config: RunConfig) -> str:
     return f"{stamp}-{digest}"
 
 
+class _Adapters:
+    """One adapter per (dataset, data root, dataset options) of a run's jobs, made on first use
+    (the options are part of a trial's fingerprint: CatalogAdapter.fingerprint)."""
+
+    def __init__(self):
+        self._made: dict[tuple, Any] = {}
+
+    def __call__(self, ref: Any) -> Any:
+        key = (ref.dataset, ref.data_root, ref.options)
+        if key not in self._made:
+            self._made[key] = get_dataset(ref.dataset, ref.data_root, dict(ref.options))
+        return self._made[key]
+
+
 def _fingerprints(jobs: list[Job]) -> dict[str, str]:
     """Data hash per trial (planner side; adapters hash files without loading where they can),
     with the transform chain for a transformed trial; no code (see ``DatasetAdapter.fingerprint``)."""
     out: dict[str, str] = {}
-    adapters: dict[tuple, Any] = {}
+    adapter = _Adapters()
     for job in jobs:
         ref = job.trial
         if ref.key in out:
             continue
-        akey = (ref.dataset, ref.data_root, ref.options)
-        if akey not in adapters:   # the options are part of the fingerprint (CatalogAdapter.fingerprint)
-            adapters[akey] = get_dataset(ref.dataset, ref.data_root, dict(ref.options))
+        made = adapter(ref)   # a dataset that cannot be opened stops the run here, with its error
         try:
-            base = adapters[akey].fingerprint(ref.name)
+            base = made.fingerprint(ref.name)
         except Exception:  # noqa: BLE001 - the worker reports the loading error for this trial
             out[ref.key] = ""
             continue
@@ -169,16 +181,13 @@ def _fingerprints(jobs: list[Job]) -> dict[str, str]:
 def _trial_sizes(jobs: list[Job]) -> dict[str, int]:
     """Bytes of each trial's files (0 where the adapter names none): a trial's cost, roughly."""
     out: dict[str, int] = {}
-    adapters: dict[tuple, Any] = {}
+    adapter = _Adapters()
     for job in jobs:
         ref = job.trial
         if ref.key in out:
             continue
         try:
-            akey = (ref.dataset, ref.data_root)
-            if akey not in adapters:
-                adapters[akey] = get_dataset(ref.dataset, ref.data_root)
-            out[ref.key] = sum(Path(p).stat().st_size for p in adapters[akey].trial_files(ref.name))
+            out[ref.key] = sum(Path(p).stat().st_size for p in adapter(ref).trial_files(ref.name))
         except Exception:  # noqa: BLE001 - the worker reports what is wrong with this trial
             out[ref.key] = 0
     return out
