@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import os
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,9 @@ __all__ = ["NUMBA_CACHE_ENV", "Kernel", "kernel_cache_dir", "njit"]
 NUMBA_CACHE_ENV = "IMUBENCH_NUMBA_CACHE"
 _USABLE: dict[Path, bool] = {}
 _TYPED: list[bool] = []  # whether numba knows how to type a Kernel (registered on first use)
+#: held while a dispatcher is created: numba reads the process-wide CACHE_DIR then (twice), so two
+#: threads' first calls (grid chunks) must not interleave their set-and-restore of it
+_CREATING = threading.Lock()
 
 
 def kernel_cache_dir() -> Path:
@@ -70,18 +74,22 @@ class Kernel:
     def dispatcher(self) -> Any:
         """numba's dispatcher of this kernel (created on first use; compiles on its first call)."""
         if self._dispatcher is None:
-            numba = _numba()
-            path = kernel_cache_dir()
-            if not _usable(path):
-                self._dispatcher = numba.njit(cache=False, **self.options)(self.py_func)
-            else:
-                old = numba.config.CACHE_DIR
-                numba.config.CACHE_DIR = str(path)  # read once, when the dispatcher's cache is created
-                try:
-                    self._dispatcher = numba.njit(cache=True, **self.options)(self.py_func)
-                finally:
-                    numba.config.CACHE_DIR = old
+            with _CREATING:
+                if self._dispatcher is None:
+                    self._dispatcher = self._create()
         return self._dispatcher
+
+    def _create(self) -> Any:
+        numba = _numba()
+        path = kernel_cache_dir()
+        if not _usable(path):
+            return numba.njit(cache=False, **self.options)(self.py_func)
+        old = numba.config.CACHE_DIR
+        numba.config.CACHE_DIR = str(path)  # read when the dispatcher's cache is created
+        try:
+            return numba.njit(cache=True, **self.options)(self.py_func)
+        finally:
+            numba.config.CACHE_DIR = old
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         return self.dispatcher(*args, **kwargs)

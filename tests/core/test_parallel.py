@@ -130,3 +130,36 @@ def test_kernels_compile_one_read_only_signature(synthetic_trials):
                    mahony.mahony_grid_kernel):
         assert len(kernel.signatures) == 1, kernel.signatures
         assert all(not a.mutable for a in kernel.signatures[0][:4])
+
+
+def test_first_calls_from_two_threads_compile_into_the_kernel_cache(monkeypatch, tmp_path):
+    """Two threads creating kernels at once (a grid's chunks) both see the per-code-hash cache
+    directory while numba builds their dispatchers: numba reads the process-wide CACHE_DIR then,
+    and an interleaved restore once left it empty, so numba cached a kernel under the working
+    directory instead (abspath(""))."""
+    import threading
+    import time
+
+    import numba
+
+    from imubench.core import jit
+
+    monkeypatch.setenv(jit.NUMBA_CACHE_ENV, str(tmp_path))
+    seen: list[str] = []
+    real = numba.njit
+
+    def slow_njit(*args, **kwargs):
+        time.sleep(0.2)               # hold the first thread inside while the second one starts
+        seen.append(numba.config.CACHE_DIR)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(numba, "njit", slow_njit)
+    before = numba.config.CACHE_DIR
+    kernels = [njit()(lambda x: x + 1.0), njit()(lambda x: x + 2.0)]
+    threads = [threading.Thread(target=lambda k=k: k.dispatcher) for k in kernels]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert seen == [str(jit.kernel_cache_dir())] * 2
+    assert numba.config.CACHE_DIR == before      # restored after both
