@@ -4,29 +4,8 @@ import numpy as np
 
 import imubench
 from imubench.core.metrics import METRICS
-from imubench.estimators.base import _REGISTRY, register_estimator
 
 TRIALS = "static_tilted_100hz,slow_rotation_50hz,fast_rotation_200hz,combined_100hz"
-
-CRASH_PLUGIN = '''
-import os
-import numpy as np
-from imubench.estimators import Estimator, EstimatorTags
-
-class Crash(Estimator):
-    """Kills its worker process on the trial named CRASH_ON (a segfault stand-in)."""
-    CRASH_ON = "combined_100hz"
-    tags = EstimatorTags(family="baseline")
-    def __init__(self):
-        pass
-    def estimate(self, trial):  # the trial's name, which _estimate's sensors do not carry
-        if trial.name == self.CRASH_ON:
-            os._exit(13)
-        return super().estimate(trial)
-    def _estimate(self, s):
-        return np.tile([1.0, 0, 0, 0], (s.n, 1))
-'''
-
 
 def test_external_dask_scheduler_matches_serial(tmp_path):
     from dask.distributed import LocalCluster
@@ -41,17 +20,10 @@ def test_external_dask_scheduler_matches_serial(tmp_path):
     np.testing.assert_array_equal(serial[cols].to_numpy(), dask[cols].to_numpy())
 
 
-def test_crashed_worker_fails_only_its_trial(tmp_path, monkeypatch, make_plugin):
-    env = make_plugin("imubench_crashplugin", CRASH_PLUGIN,
-                      {"imubench.estimators": {"t-crash": "imubench_crashplugin:Crash"}})
-    monkeypatch.setenv("PYTHONPATH", env["PYTHONPATH"])
-    monkeypatch.syspath_prepend(str(make_plugin.site))
-    register_estimator("t-crash", "imubench_crashplugin:Crash")
-    try:
-        df = imubench.run(estimators="t-crash", datasets="synthetic", trials=TRIALS, executor="process", jobs=2,
-                          out=tmp_path / "r", cache=False)
-    finally:
-        _REGISTRY.pop("t-crash", None)
+def test_crashed_worker_fails_only_its_trial(tmp_path, crash_estimator):
+    crash_estimator("t-crash", "imubench_crashplugin")
+    df = imubench.run(estimators="t-crash", datasets="synthetic", trials=TRIALS, executor="process", jobs=2,
+                      out=tmp_path / "r", cache=False)
     by_trial = dict(zip(df["trial"], df["status"], strict=True))
     assert by_trial["combined_100hz"] == "failed"
     assert "worker lost" in df.loc[df.trial == "combined_100hz", "error"].iloc[0]

@@ -19,7 +19,6 @@ import pytest
 import imubench
 from imubench.core.errors import UsageError
 from imubench.core.metrics import METRICS
-from imubench.estimators.base import _REGISTRY, register_estimator
 from imubench.runner import executors
 from imubench.runner.api import RunInterrupted
 from imubench.runner.plan import plan_jobs
@@ -51,14 +50,8 @@ IMUBENCH = str(Path(sys.executable).with_name("imubench"))
 
 
 @pytest.fixture
-def slow_plugin(make_plugin, monkeypatch):
-    env = make_plugin("imubench_slowplugin", SLOW_PLUGIN,
-                      {"imubench.estimators": {"t-slow": "imubench_slowplugin:Slow"}})
-    monkeypatch.setenv("PYTHONPATH", env["PYTHONPATH"])
-    monkeypatch.syspath_prepend(str(make_plugin.site))
-    register_estimator("t-slow", "imubench_slowplugin:Slow")
-    yield env
-    _REGISTRY.pop("t-slow", None)
+def slow_plugin(worker_estimator):
+    return worker_estimator("t-slow", "imubench_slowplugin", SLOW_PLUGIN, "Slow")
 
 
 def _children(pid: int) -> list[int]:

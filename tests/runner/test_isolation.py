@@ -8,35 +8,11 @@ from click.testing import CliRunner
 
 import imubench
 from imubench.cli import main
-from imubench.estimators.base import _REGISTRY, register_estimator
 from imubench.runner import execute, executors, store
 from imubench.runner.api import RunNotice
 from imubench.runner.rundir import read_metrics, write_metrics
 
 TRIALS = "static_tilted_100hz,combined_100hz"
-
-CRASH_PLUGIN = '''
-import os
-import numpy as np
-from imubench.estimators import Estimator, EstimatorTags
-
-class Crash(Estimator):
-    """Kills its worker process on the combined_100hz trial (a native abort stand-in)."""
-    tags = EstimatorTags(family="baseline")
-    param_help = {}
-    param_spec = {}
-    tuning = "none"
-    def __init__(self):
-        pass
-    def estimate(self, trial):
-        if trial.name == "combined_100hz":          # the trial by its name, not by a length
-            os._exit(13)
-        return super().estimate(trial)
-
-    def _estimate(self, s):
-        return np.tile([1.0, 0, 0, 0], (s.n, 1))
-'''
-
 
 def test_corrupt_checkpoint_fails_only_its_rows(tmp_path):
     bad = tmp_path / "CORRUPT.pt"
@@ -51,17 +27,10 @@ def test_corrupt_checkpoint_fails_only_its_rows(tmp_path):
     assert len(other) == 2 and (other["status"] == "ok").all() and other["inclination"].notna().all()
 
 
-def test_worker_crash_is_traced_to_its_job(tmp_path, monkeypatch, make_plugin):
-    env = make_plugin("imubench_crashplugin2", CRASH_PLUGIN,
-                      {"imubench.estimators": {"t-crash2": "imubench_crashplugin2:Crash"}})
-    monkeypatch.setenv("PYTHONPATH", env["PYTHONPATH"])
-    monkeypatch.syspath_prepend(str(make_plugin.site))
-    register_estimator("t-crash2", "imubench_crashplugin2:Crash")
-    try:
-        df = imubench.run(estimators="t-crash2,gyro", datasets="synthetic", trials=TRIALS, executor="process",
-                          jobs=2, out=tmp_path / "r", cache=False)
-    finally:
-        _REGISTRY.pop("t-crash2", None)
+def test_worker_crash_is_traced_to_its_job(tmp_path, crash_estimator):
+    crash_estimator("t-crash2", "imubench_crashplugin2")
+    df = imubench.run(estimators="t-crash2,gyro", datasets="synthetic", trials=TRIALS, executor="process",
+                      jobs=2, out=tmp_path / "r", cache=False)
     status = {(r.estimator, r.trial): r.status for r in df.itertuples()}
     assert status == {("t-crash2", "static_tilted_100hz"): "ok", ("gyro", "static_tilted_100hz"): "ok",
                       ("t-crash2", "combined_100hz"): "failed", ("gyro", "combined_100hz"): "ok"}
@@ -130,21 +99,14 @@ def test_report_prints_the_table_when_a_first_trial_has_no_result(tmp_path):
     assert len(df) == 4
 
 
-def test_dask_killed_worker_is_traced_to_its_job(tmp_path, monkeypatch, make_plugin):
+def test_dask_killed_worker_is_traced_to_its_job(tmp_path, crash_estimator):
     import dask
     import distributed  # noqa: F401 - its config defaults are loaded before dask.config.set below
 
-    env = make_plugin("imubench_crashplugin3", CRASH_PLUGIN,
-                      {"imubench.estimators": {"t-crash3": "imubench_crashplugin3:Crash"}})
-    monkeypatch.setenv("PYTHONPATH", env["PYTHONPATH"])
-    monkeypatch.syspath_prepend(str(make_plugin.site))
-    register_estimator("t-crash3", "imubench_crashplugin3:Crash")
-    try:
-        with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-            df = imubench.run(estimators="t-crash3,gyro", datasets="synthetic", trials=TRIALS, executor="dask",
-                              jobs=1, out=tmp_path / "r", cache=False)
-    finally:
-        _REGISTRY.pop("t-crash3", None)
+    crash_estimator("t-crash3", "imubench_crashplugin3")
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        df = imubench.run(estimators="t-crash3,gyro", datasets="synthetic", trials=TRIALS, executor="dask",
+                          jobs=1, out=tmp_path / "r", cache=False)
     status = {(r.estimator, r.trial): r.status for r in df.itertuples()}
     assert status == {("t-crash3", "static_tilted_100hz"): "ok", ("gyro", "static_tilted_100hz"): "ok",
                       ("t-crash3", "combined_100hz"): "failed", ("gyro", "combined_100hz"): "ok"}
