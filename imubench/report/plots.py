@@ -8,6 +8,7 @@ report, via :func:`colour_map`) clashes move to the next free slot in a fixed or
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -35,6 +36,12 @@ _PALETTE = tuple(_TAB20[0::2]) + tuple(_TAB20[1::2])   # the ten strong colours 
 #: the code a boxplot is drawn by (part of its key): this module and the tables it draws from
 PLOTS_SOURCE = Path(__file__).resolve()
 TABLES_SOURCE = PLOTS_SOURCE.with_name("tables.py")
+
+
+@functools.cache
+def _drawing_code_digest() -> bytes:
+    """SHA-256 of the drawing code's files, read once per process (not once per boxplot)."""
+    return hashlib.sha256(PLOTS_SOURCE.read_bytes() + b"\0" + TABLES_SOURCE.read_bytes()).digest()
 
 def _pyplot():
     """matplotlib's pyplot on the Agg backend, imported on the first figure (0.3 s)."""
@@ -197,8 +204,7 @@ def boxplot_key(table: ErrorTable, by_group: bool, colours: dict[str, tuple], fm
         table.trial_status.tolist(), table.trial_seen.tolist(),
         (table.group_of, table.trial_tags) if by_group else None], default=str).encode())
     h.update(np.ascontiguousarray(table.trial_values, dtype=float).tobytes())
-    for src in (PLOTS_SOURCE, TABLES_SOURCE):
-        h.update(src.read_bytes())
+    h.update(_drawing_code_digest())
     return h.hexdigest()
 
 
