@@ -9,7 +9,7 @@ import numpy as np
 
 from imubench.estimators import get_estimator
 
-from .common import compare, data_root
+from .common import compare, data_root, describe
 
 TITLE = "Classical filters: throughput against ahrs and vqf"
 #: imubench estimator -> the ahrs class of the same algorithm
@@ -157,4 +157,4 @@ def run(quick: bool = False) -> dict:
             "search s": res.elapsed_s, "TAGP beta": res.best_params()["beta"]}]
     notes.append("ratios are medians of runs in alternation in one process; ahrs runs its own per-sample Python loop")
     notes.append("ahrs.filters.EKF is ahrs' own EKF (a different filter), listed as the Python EKF of that library")
-    return {"title": TITLE, "description": __doc__.strip().splitlines()[0], "tables": tables, "notes": notes}
+    return {"title": TITLE, "description": describe(__doc__), "tables": tables, "notes": notes}

@@ -24,7 +24,7 @@ from .baselines import (
     mahony_grid_kernel_v1,
     modela_before,
 )
-from .common import compare, data_root
+from .common import compare, data_root, describe
 
 TITLE = "Speed levers: estimate() overhead, grid kernels, metric pass, EKF, window-model batch"
 
@@ -417,4 +417,4 @@ def run(quick: bool = False) -> dict:
         "on 2 cores: a load above 1 during a one-thread measurement, or above 2 during a two-thread one, means "
         "other processes shared the cores (compare the (cpu) columns and the ratios then).",
     ]
-    return {"title": TITLE, "description": __doc__.strip().splitlines()[0], "tables": tables, "notes": notes}
+    return {"title": TITLE, "description": describe(__doc__), "tables": tables, "notes": notes}

@@ -18,7 +18,7 @@ import subprocess
 import sys
 import time
 
-from .common import REPO
+from .common import REPO, describe
 
 TITLE = "Learned estimators: training throughput (CPU)"
 
@@ -128,7 +128,7 @@ def run(quick: bool = False) -> dict:
              f"load average at the start: {load:.1f} on {os.cpu_count()} cores (wall times include waiting for a core)",
              "the shipped networks were trained with 1 thread (imubench train --threads 1); 2 threads change "
              "summation order, so a run is bit-reproducible only with the thread count it was made with"]
-    return {"title": TITLE, "description": __doc__.split("\n\n")[0].replace("\n", " "),
+    return {"title": TITLE, "description": describe(__doc__),
             "tables": {"Training step": rows}, "notes": notes}
 
 

@@ -34,3 +34,9 @@ def compare(candidates: dict[str, Callable[[], Any]], repeats: int = 5, warmup: 
             fn()
             times[name].append(time.perf_counter() - t0)
     return {k: {"median_s": statistics.median(v), "times_s": v} for k, v in times.items()}
+
+
+def describe(doc: str) -> str:
+    """A benchmark module's description for docs/performance.md: its docstring's first
+    paragraph on one line (not its first line, which cut sentences in half)."""
+    return " ".join(doc.strip().split("\n\n")[0].split())

@@ -35,3 +35,19 @@ def test_benchmark_smoke(tmp_path):
         assert bench["tables"], name
         for rows in bench["tables"].values():
             assert rows and all(isinstance(r, dict) for r in rows)
+
+
+def test_descriptions_are_whole_first_paragraphs():
+    """docs/performance.md shows each module's first docstring paragraph whole (it once printed the
+    first line only: "... against ``ahrs`` (pure")."""
+    import importlib
+    import pkgutil
+
+    from benchmarks.common import describe
+
+    assert describe("One sentence\nover two lines.\n\nDetails.") == "One sentence over two lines."
+    folder = REPO / "benchmarks"
+    for m in pkgutil.iter_modules([str(folder)]):
+        if m.name.startswith("bench_"):
+            text = describe(importlib.import_module(f"benchmarks.{m.name}").__doc__)
+            assert text.endswith((".", ")", ":")), f"{m.name}: {text[-40:]!r}"
