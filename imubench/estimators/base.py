@@ -12,6 +12,7 @@ overrides when what it loads changes them (a checkpoint's window sets a network'
 """
 from __future__ import annotations
 
+import functools
 import inspect
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -29,6 +30,20 @@ __all__ = [
     "Estimator", "EstimatorTags", "EstimatorInputError", "UnknownNameError", "Param",
     "register_estimator", "get_estimator", "estimator_class", "list_estimators", "canonical_name",
 ]
+
+
+class _Misfit(Exception):
+    """A value that does not fit its :class:`Param` (:meth:`Param.coerce` adds the message)."""
+
+
+@functools.cache
+def _init_defaults(cls: type, init: Callable[..., None]) -> tuple[tuple[str, Any], ...]:
+    """``(name, default)`` of ``init``'s parameters; ``inspect.signature`` costs ~0.15 ms, and
+    estimate() reads the parameters twice per call (keyed by ``init`` too, so a class whose
+    ``__init__`` is replaced is read again)."""
+    sig = inspect.signature(init)
+    return tuple((k, p.default) for k, p in sig.parameters.items()
+                 if k != "self" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY))
 
 
 class EstimatorInputError(UsageError):
@@ -124,9 +139,17 @@ class Param:
     def coerce(self, value: Any) -> Any:
         """The value in its canonical form (int -> float for a float, a list -> tuple of floats for a
         quaternion); raises ``ValueError`` with the expected type and range if it does not fit."""
+        try:
+            return self._canonical(value)
+        except _Misfit:
+            raise ValueError(f"expected {self.describe()}, got {value!r}") from None
+
+    def _canonical(self, value: Any) -> Any:
+        """:meth:`coerce` without its message (built only for a misfit: estimate() checks every
+        parameter on every call)."""
         if value is None and self.none_ok:
             return None
-        bad = ValueError(f"expected {self.describe()}, got {value!r}")
+        bad = _Misfit
         if self.kind == "bool":
             if isinstance(value, (bool, np.bool_)):
                 return bool(value)
@@ -200,9 +223,8 @@ class Estimator:
     # -- parameters -------------------------------------------------------------------
     @classmethod
     def param_defaults(cls) -> dict[str, Any]:
-        sig = inspect.signature(cls.__init__)
-        return {k: p.default for k, p in sig.parameters.items()
-                if k != "self" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+        """The ``__init__`` parameters and their defaults (read once per class and ``__init__``)."""
+        return dict(_init_defaults(cls, cls.__init__))
 
     @classmethod
     def check_param_names(cls, names: Any, label: str | None = None) -> None:
