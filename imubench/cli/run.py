@@ -9,7 +9,7 @@ import click
 from click.core import ParameterSource
 
 from ..core.metrics import METRICS
-from ..report.render import rich_tables
+from ..report.formats import rich_tables
 from ..report.tables import build_tables
 from ..report.terminal import print_table
 from ..runner.api import RunInterrupted, run

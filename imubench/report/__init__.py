@@ -1,20 +1,29 @@
 """Reports built from a run directory alone: tables (paper shape), statistics, run comparisons,
 regression baselines, figures and a self-contained HTML report.
 
-Figures are imported lazily (``imubench.report.boxplot`` loads matplotlib on first use), so
-table-only users — and ``imubench run`` until it plots — do not pay for matplotlib.
+Every name is imported on first use (PEP 562), so a command that only prints a terminal table
+(``imubench tune``: :mod:`imubench.report.terminal`) pays for neither pandas (tables) nor
+matplotlib (figures).
 """
-from .render import FORMATS, render, rich_tables
-from .tables import BY, ErrorTable, build_tables, trial_groups
+from __future__ import annotations
 
-_PLOTS = ("boxplot", "colour_map", "estimator_colour", "timeseries_plot", "write_boxplots")
+import importlib
 
-__all__ = ["BY", "FORMATS", "ErrorTable", "boxplot", "build_tables", "colour_map", "estimator_colour", "render",
-           "rich_tables", "timeseries_plot", "trial_groups", "write_boxplots"]
+#: public name -> the submodule that defines it
+_WHERE = {
+    "FORMATS": "formats", "render": "formats", "rich_tables": "formats",
+    "BY": "tables", "ErrorTable": "tables", "build_tables": "tables", "trial_groups": "tables",
+    "boxplot": "plots", "colour_map": "plots", "estimator_colour": "plots", "timeseries_plot": "plots",
+    "write_boxplots": "plots",
+}
+
+__all__ = sorted(_WHERE)
 
 
-def __getattr__(name):
-    if name in _PLOTS:
-        from . import plots
-        return getattr(plots, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+def __getattr__(name: str):
+    where = _WHERE.get(name)
+    if where is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{where}", __name__), name)
+    globals()[name] = value             # found directly next time
+    return value

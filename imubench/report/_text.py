@@ -8,7 +8,7 @@ import shutil
 from tabulate import tabulate
 
 from ..core.errors import UsageError
-from .render import latex_escape
+from .formats import latex_escape
 from .terminal import split_text_table
 
 TEXT_FORMATS = ("terminal", "markdown", "github", "latex", "csv")

@@ -21,8 +21,8 @@ from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from ..runner.rundir import SWEEP_JSON, read_bool, read_run
 from ..runner.store import atomic_write_text
+from .formats import marked_rows
 from .plots import boxplot, colour_map
-from .render import marked_rows
 from .stats import SEED, STATS_NOTE, paired_rows, paired_tests, summary, summary_rows
 from .tables import ErrorTable, build_tables, format_mean_ci, select_rows
 

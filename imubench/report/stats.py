@@ -171,7 +171,7 @@ def render_stats(table: ErrorTable, fmt: str = "markdown", exclude_seen: bool = 
     latex, csv or json)."""
     from tabulate import tabulate
 
-    from .render import latex_escape
+    from .formats import latex_escape
 
     s, p = summary(table, exclude_seen), paired_tests(table, exclude_seen)
     title = f"{table.dataset}: {table.metric} error per trial (deg), statistics over {len(table.trials)} trials"

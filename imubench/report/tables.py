@@ -1,6 +1,6 @@
 """Error tables shaped like the paper's Tables 4–9: rows = trials (or groups or tags of trials),
 columns = estimators, a final Average row; built here from a run's metrics frame and
-rendered by :mod:`imubench.report.render` (terminal, markdown, GitHub markdown, LaTeX, CSV, JSON).
+rendered by :mod:`imubench.report.formats` (terminal, markdown, GitHub markdown, LaTeX, CSV, JSON).
 
 Honesty rules applied to every cell:
 

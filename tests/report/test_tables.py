@@ -62,7 +62,7 @@ import shutil  # noqa: E402
 import subprocess  # noqa: E402
 
 from imubench.report import trial_groups  # noqa: E402
-from imubench.report.render import latex_escape  # noqa: E402
+from imubench.report.formats import latex_escape  # noqa: E402
 
 
 def _value(df, trial, est, metric="inclination"):

@@ -234,3 +234,26 @@ def test_the_cli_exits_with_the_runs_code_and_all_its_output(tmp_path):
     assert res.stdout.rstrip().endswith("boxplot: " + str(tmp_path / "r" / "boxplot_synthetic_inclination.png"))
     assert "1 jobs (0 from cache, 1 failed)" in res.stdout
     assert np.isnan(pd.read_csv(tmp_path / "r" / "metrics.csv")["inclination"]).all()
+
+
+def test_tune_loads_neither_pandas_nor_matplotlib():
+    """`imubench tune` prints terminal tables only: the report and runner packages load their
+    pandas-backed modules on first use of one of their names, not on import (0.6 s of imports)."""
+    probe = ("import sys\nfrom click.testing import CliRunner\nfrom imubench.cli import main\n"
+             "r = CliRunner().invoke(main, ['tune', '-e', 'madgwick', '-d', 'synthetic', '-t', 'slow_rotation_100hz', "
+             "'--grid', 'beta=0.02:0.05:2'])\n"
+             "assert r.exit_code == 0, r.output\n"
+             "print(sorted(m for m in ('pandas', 'matplotlib') if m in sys.modules))\n")
+    res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_lazy_package_names_are_the_functions_even_after_their_module_is_imported():
+    probe = ("import imubench.report.formats, imubench.runner.api\nimport imubench.report as R, imubench.runner as U\n"
+             "from imubench.report import render, build_tables\nfrom imubench.runner import run\n"
+             "assert callable(render) and render is R.render is imubench.report.formats.render\n"
+             "assert run is U.run is imubench.runner.api.run and build_tables.__module__ == 'imubench.report.tables'\n"
+             "assert sorted(R.__all__) == R.__all__ and all(getattr(R, n) is not None for n in R.__all__)\n")
+    res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
