@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from .checks import all_finite, row_norms, row_sq_norms
+
 __all__ = ["Trial", "Sensors", "TrialValidationError", "REF_FRAMES"]
 
 REF_FRAMES = ("ENU", "z-up, arbitrary heading")
@@ -95,8 +97,7 @@ class Trial:
         set_("eval_mask", mask)
         set_("tags", tuple(self.tags))
         set_("meta", dict(self.meta))
-        self._check_values()
-        dt = np.diff(self.t)
+        dt = self._check_values()
         set_("uniform", bool(n < 2 or np.max(np.abs(dt * self.fs - 1.0)) < 0.05))
         for key in ("t", "gyr", "acc", "quat_ref", "mag", "eval_mask"):
             arr = getattr(self, key)
@@ -130,8 +131,9 @@ class Trial:
             self._fail("ref_frame", f"must be one of {REF_FRAMES}, got {self.ref_frame!r}")
         return n
 
-    def _check_values(self) -> None:
-        if not np.all(np.isfinite(self.t)):
+    def _check_values(self) -> np.ndarray:
+        """Check the values (one pass per array where they are fine); returns ``diff(t)``."""
+        if not all_finite(self.t):
             self._fail("t", "contains non-finite timestamps")
         dt = np.diff(self.t)
         if np.any(dt <= 0):
@@ -140,33 +142,39 @@ class Trial:
             self._fail("t", f"not strictly increasing: {kind} timestamp at sample {k} (t={self.t[k]!r})")
         for key in ("gyr", "acc", "mag"):
             arr = getattr(self, key)
-            if arr is not None and not np.all(np.isfinite(arr)):
+            if arr is not None and not all_finite(arr):
                 rows = np.flatnonzero(~np.all(np.isfinite(arr), axis=1))
                 self._fail(key, f"{len(rows)} non-finite samples (first at sample {rows[0]})")
-        gmax = float(np.max(np.abs(self.gyr)))
+        gmax = float(max(self.gyr.max(), -self.gyr.min()))
         if gmax > GYRO_MAX_RAD_S:
             self._fail("gyr", f"max |gyr| = {gmax:.1f} rad/s is implausible: is the gyroscope in deg/s?")
-        acc_norm = float(np.median(np.linalg.norm(self.acc, axis=1)))
+        acc_norm = float(np.median(row_norms(self.acc)))
         lo, hi = ACC_MEDIAN_NORM_RANGE
         if not lo <= acc_norm <= hi:
             hint = " is the accelerometer in g?" if 0.3 < acc_norm < 3 else ""
             self._fail("acc", f"median |acc| = {acc_norm:.3g} m/s² is implausible for specific force;{hint}")
         if self.mag is not None:
-            mag_norm = float(np.median(np.linalg.norm(self.mag, axis=1)))
+            mag_norm = float(np.median(row_norms(self.mag)))
             lo, hi = MAG_MEDIAN_NORM_RANGE
             if not lo <= mag_norm <= hi:
                 hint = " is the magnetometer in gauss?" if mag_norm < lo else ""
                 self._fail("mag", f"median |mag| = {mag_norm:.3g} µT is implausible;{hint}")
         q = self.quat_ref
-        valid = np.all(np.isfinite(q), axis=1)
-        partial = np.any(np.isfinite(q), axis=1) & ~valid
-        if np.any(partial):
-            self._fail("quat_ref", f"{int(partial.sum())} rows are partly NaN (a row is all NaN or all finite)")
-        if np.any(valid):
-            err = np.abs(np.linalg.norm(q[valid], axis=1) - 1.0)
-            if err.max() > QUAT_NORM_TOL:
-                k = int(np.flatnonzero(valid)[np.argmax(err)])
+        sq = row_sq_norms(q)                       # NaN in a row with a NaN
+        valid = np.isfinite(sq)
+        if not valid.all():
+            rest = np.isfinite(q[~valid])
+            if np.any(rest.any(axis=1) & ~rest.all(axis=1)):
+                partial = int((rest.any(axis=1) & ~rest.all(axis=1)).sum())
+                self._fail("quat_ref", f"{partial} rows are partly NaN (a row is all NaN or all finite)")
+            valid[~valid] = rest.all(axis=1)       # finite rows whose square overflowed: |q| is checked below
+        if valid.any():
+            with np.errstate(over="ignore"):
+                err = np.abs(np.sqrt(sq[valid]) - 1.0)
+            if not err.max() <= QUAT_NORM_TOL:
+                k = int(np.flatnonzero(valid)[np.argmax(np.where(np.isnan(err), np.inf, err))])
                 self._fail("quat_ref", f"not unit quaternions: |q| = {np.linalg.norm(q[k]):.6f} at sample {k}")
+        return dt
 
     def __repr__(self) -> str:
         return (f"Trial({self.key!r}, n={self.n}, fs={self.fs:g} Hz, duration={self.duration:.1f} s, "

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.checks import all_finite, row_sq_norms
 from .base import DatasetFormatError
 
 __all__ = ["drop_duplicate_rows", "check_time", "check_finite", "reference_quaternions", "magnetometer_ut"]
@@ -56,6 +57,8 @@ def check_finite(path: Path, field: str, arr: np.ndarray, row_offset: int = 0) -
     and count, a zero-length array an error too."""
     if len(arr) == 0:
         raise DatasetFormatError(path, field, "no samples (a zero-length array)")
+    if all_finite(arr):
+        return
     bad = ~np.all(np.isfinite(arr.reshape(len(arr), -1)), axis=1)
     if bad.any():
         raise DatasetFormatError(path, field, f"{int(bad.sum())} non-finite samples (first at row "
@@ -74,21 +77,27 @@ def reference_quaternions(path: Path, field: str, q: np.ndarray, *, zero_is_miss
     q = np.array(q, dtype=np.float64, copy=True)
     if q.ndim != 2 or q.shape[1] != 4:
         raise DatasetFormatError(path, field, f"expected shape (N, 4), got {q.shape}")
-    fin = np.isfinite(q)
-    partial = fin.any(axis=1) & ~fin.all(axis=1)
-    if partial.any():
-        raise DatasetFormatError(path, field, f"{int(partial.sum())} rows are partly NaN "
-                                 f"(first at row {int(np.argmax(partial)) + row_offset})")
-    valid = fin.all(axis=1)
-    zero = valid & np.all(q == 0.0, axis=1)
+    sq = row_sq_norms(q)                               # |q|² of every row: NaN where a part is NaN
+    valid = np.isfinite(sq)
+    if not valid.all():
+        rest = np.isfinite(q[~valid])
+        partial = np.zeros(len(q), bool)
+        partial[~valid] = rest.any(axis=1) & ~rest.all(axis=1)
+        if partial.any():
+            raise DatasetFormatError(path, field, f"{int(partial.sum())} rows are partly NaN "
+                                     f"(first at row {int(np.argmax(partial)) + row_offset})")
+        valid[~valid] = rest.all(axis=1)               # finite rows whose square overflowed: the norm check fails them
+    zero = valid & (sq == 0.0)
+    if zero.any():
+        zero[zero] = np.all(q[zero] == 0.0, axis=1)    # (a square also underflows to 0 for |q| < 1e-154)
     if zero_is_missing:
         q[zero] = np.nan
         valid &= ~zero
-    # |q| of every row (the sums of np.linalg.norm, without gathering the valid rows twice)
-    row_norm = np.sqrt(np.add.reduce(q * q, axis=1))
+    with np.errstate(over="ignore"):
+        row_norm = np.sqrt(sq)
     norms = row_norm[valid]
     dev = float(np.max(np.abs(norms - 1.0))) if len(norms) else 0.0
-    if dev > norm_tol:
+    if not dev <= norm_tol:
         k = int(np.flatnonzero(valid)[np.argmax(np.abs(norms - 1.0))])
         raise DatasetFormatError(path, field, f"not a unit quaternion: |q| = {np.linalg.norm(q[k]):.6f} at row "
                                  f"{k + row_offset} (tolerance {norm_tol})")

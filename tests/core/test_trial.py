@@ -108,3 +108,36 @@ def test_unknown_split_message_is_plural_in_good_english():
                                plural="splits of dataset 'broad'"))
     assert "Valid splits of dataset 'broad': test, train" in msg and "'broad's" not in msg
     assert "Valid estimators: a" in str(UnknownNameError("estimator", "x", ["a"]))
+
+
+def test_row_checks_match_numpys_own_bit_for_bit_and_flag_every_non_finite_value():
+    """core.checks (the one-pass validation of loading) against the numpy expressions it replaces."""
+    from imubench.core.checks import all_finite, row_norms, row_sq_norms
+
+    rng = np.random.default_rng(3)
+    for a in (rng.normal(size=(1001, 3)), rng.normal(size=(999, 4)) * 1e3, np.asfortranarray(rng.normal(size=(77, 4)))):
+        assert np.array_equal(row_norms(a), np.linalg.norm(a, axis=1))
+        assert np.array_equal(row_sq_norms(a), np.add.reduce(a * a, axis=1))
+        assert all_finite(a)
+        for bad in (np.nan, np.inf, -np.inf):
+            b = a.copy()
+            b[len(b) // 2, 1] = bad
+            assert not all_finite(b) and np.isnan(row_sq_norms(b)[len(b) // 2]) == np.isnan(bad)
+    assert not all_finite(np.array([1e308, 1e308]))      # overflow reads as "look closer", never as fine
+
+
+def test_huge_or_partly_nan_reference_rows_are_still_rejected():
+    base = dict(dataset="d", name="n", t=np.arange(10) / 10.0, fs=10.0, gyr=np.zeros((10, 3)),
+                acc=np.tile([0.0, 0.0, 9.81], (10, 1)))
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (10, 1))
+    huge = q.copy()
+    huge[4] = [1e200, 0.0, 0.0, 0.0]                       # finite, but its square overflows
+    with pytest.raises(TrialValidationError, match="not unit quaternions.*sample 4"):
+        Trial(quat_ref=huge, **base)
+    part = q.copy()
+    part[6, 2] = np.nan
+    with pytest.raises(TrialValidationError, match="1 rows are partly NaN"):
+        Trial(quat_ref=part, **base)
+    missing = q.copy()
+    missing[2:5] = np.nan
+    assert np.isnan(Trial(quat_ref=missing, **base).quat_ref[2:5]).all()
