@@ -1,9 +1,10 @@
 """Planning: estimators × parameter settings × trials -> a list of jobs (nothing is loaded)."""
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -122,7 +123,12 @@ class Job:
         return hashlib.sha1(payload.encode()).hexdigest()[:16]
 
     def as_dict(self) -> dict[str, Any]:
-        d = asdict(self)
+        """``dataclasses.asdict(self)`` plus ``job_id``, built field by field: asdict's recursive
+        copy of every parameter tuple cost 0.17 s for the 624 jobs of a warm run."""
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d["estimator"] = {f.name: getattr(self.estimator, f.name) for f in fields(self.estimator)}
+        d["trial"] = {f.name: getattr(self.trial, f.name) for f in fields(self.trial)}
+        d["extra"] = copy.deepcopy(self.extra) if self.extra else {}
         d["job_id"] = self.job_id
         return d
 

@@ -257,3 +257,21 @@ def test_lazy_package_names_are_the_functions_even_after_their_module_is_importe
              "assert sorted(R.__all__) == R.__all__ and all(getattr(R, n) is not None for n in R.__all__)\n")
     res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr
+
+
+def test_job_as_dict_is_asdict_plus_the_job_id():
+    """Job.as_dict (jobs.jsonl) builds its dict field by field: the same dict as dataclasses.asdict,
+    for every field a Job, its EstimatorSpec and TrialRef have now or gain later; no shared mutable state."""
+    import dataclasses
+
+    from imubench.runner.plan import EstimatorSpec, Job, TrialRef
+
+    job = Job(EstimatorSpec.make("madgwick", {"beta": 0.05, "q0": (1.0, 0.0, 0.0, 0.0)}),
+              TrialRef("euroc", "V1_02", "/data", ("rate=100",), (("subtract_bias", True),)),
+              timeout_s=30.0, save_estimate=True, extra={"note": {"nested": [1, 2]}})
+    d = job.as_dict()
+    assert d == {**dataclasses.asdict(job), "job_id": job.job_id}
+    assert list(d) == [*(f.name for f in dataclasses.fields(Job)), "job_id"]
+    d["extra"]["note"]["nested"].append(3)
+    assert job.extra == {"note": {"nested": [1, 2]}}
+    assert Job(job.estimator, job.trial).as_dict()["extra"] == {}
