@@ -18,7 +18,7 @@ from imubench.core import codehash
 from imubench.datasets.base import get_dataset, parse_dataset_spec
 from imubench.estimators.base import estimator_class
 
-from .common import data_root
+from .common import data_root, user_env
 
 
 def classical_estimators() -> list[str]:
@@ -96,7 +96,7 @@ def run(quick: bool = False) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         # the data hashes are remembered once for every run (as on a user's machine after the first
         # run over that data); cold = an empty result cache
-        env = dict(os.environ, IMUBENCH_HASH_MEMO=str(Path(tmp) / "hashes.memo"))
+        env = user_env(IMUBENCH_HASH_MEMO=str(Path(tmp) / "hashes.memo"))
         remember_data_hashes(datasets, None if quick or root is None else str(root), env["IMUBENCH_HASH_MEMO"])
         results = {}
         for jobs in (1, 2):  # cold 1 and 2 workers back to back, so a background load hits both alike
@@ -145,5 +145,7 @@ def run(quick: bool = False) -> dict:
         "notes": [f"speed-up with 2 workers (cold): {speedup:.2f}x (target >= 1.8x)",
                   f"warm re-run: {warm_median:.2f} s, median of {reps} (target < 1.0 s)",
                   f"warm metrics.csv identical to the cold run's (but the `cached` column): {identical}",
-                  f"peak RSS: {max(r['peak_rss_mib'] for r in results.values()):.0f} MiB (target < 2048 MiB)"],
+                  f"peak RSS: {max(r['peak_rss_mib'] for r in results.values()):.0f} MiB (target < 2048 MiB)",
+                  "every timed command runs with Python's bytecode cache on, as a user's does "
+                  "(benchmarks.common.user_env: without it imubench's modules are recompiled at every start)"],
     }

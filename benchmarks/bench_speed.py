@@ -24,7 +24,7 @@ from .baselines import (
     mahony_grid_kernel_v1,
     modela_before,
 )
-from .common import compare, data_root, describe
+from .common import compare, data_root, describe, user_env
 
 TITLE = "Speed levers: estimate() overhead, grid kernels, metric pass, EKF, window-model batch"
 
@@ -322,7 +322,6 @@ def tune_wall(repeats: int) -> tuple[list[dict], list[dict]]:
     """`imubench tune` as a user runs it (a new process: imports, data loading, numba's on-disk
     cache), 1 and 2 grid threads in alternation; and the phases of one run (median per phase)."""
     import json
-    import os
     import subprocess
     import sys
 
@@ -330,7 +329,7 @@ def tune_wall(repeats: int) -> tuple[list[dict], list[dict]]:
     if root is None:
         return [], []
     cmd = [sys.executable, "-c", "from imubench.cli import main; main()", *_TUNE_ARGS, "--data-root", str(root)]
-    env = {k: dict(os.environ, IMUBENCH_THREADS=k) for k in ("1", "2")}
+    env = {k: user_env(IMUBENCH_THREADS=k) for k in ("1", "2")}
     subprocess.run(cmd, check=True, capture_output=True, env=env["2"])          # warm numba's cache
     walls: dict[str, list[float]] = {"1": [], "2": []}
     phases = []
@@ -390,6 +389,9 @@ def run(quick: bool = False) -> dict:
         "pass reordered the output and called libm's scalar atan2 twice per sample and setting; chunks of "
         "settings run on threads. Its results differ from the previous pass's by the 'max |Δ| deg' column "
         "(rounding) and never with the thread count or a setting's place in the grid (tested).",
+        "`imubench tune` runs with Python's bytecode cache on, as a user's does (benchmarks.common.user_env); it "
+        "no longer imports pandas (the report and runner packages load their modules on first use), and loading "
+        "validates each array in one pass where it is fine (imubench.core.checks; bit-identical trials).",
         "`imubench tune`: the defaults are one more setting of the grid call (one kernel and one metric pass per "
         "trial, no scalar-kernel load), the kernels see read-only inputs only (one compiled signature each: "
         "before, 6D calls passed a writable empty magnetometer, 9D the trial's read-only one, so the same kernel "

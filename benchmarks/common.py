@@ -12,6 +12,16 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO.parent / "shared" / "data"
 
 
+def user_env(**extra: str) -> dict[str, str]:
+    """The environment for a timed ``imubench`` subprocess: this one's, plus ``extra``, with Python's
+    bytecode cache on. Sandboxes and CI images often set ``PYTHONDONTWRITEBYTECODE=1``; an editable
+    install then recompiles imubench's ~65 modules (about 0.2 s) at every start, which no user with
+    a pip-installed wheel (compiled at installation) or a default Python pays."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env.update(extra)
+    return env
+
+
 def data_root() -> Path | None:
     """The real-data root ($IMUBENCH_DATA or ../shared/data), None when absent."""
     env = os.environ.get("IMUBENCH_DATA")
