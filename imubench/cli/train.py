@@ -78,6 +78,9 @@ def _net_options(values) -> dict:
               help="GRU: sequences per epoch (0: samples/seq-len).")
 @click.option("--synthetic", type=int, default=0, show_default=True,
               help="Add this many randomised synthetic training trials.")
+@click.option("--augment-rotation", type=float, default=0.0, show_default=True, metavar="DEG",
+              help="Models A/B/C: show each training window as a virtual sensor turned by a random rotation (axis "
+                   "uniform, angle uniform in [0, DEG]) would record it; 0: off.")
 @click.option("--net", "net", multiple=True, metavar="KEY=VALUE", help="Network width, repeatable: --net lstm=16.")
 @click.option("--malloc-tuning/--no-malloc-tuning", default=True, show_default=True,
               help="Keep freed memory in the process (glibc mallopt): fewer page faults, same numbers.")
@@ -99,8 +102,9 @@ def _net_options(values) -> dict:
 @user_errors
 def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, loss, batch_size, lr, lr_schedule,
               weight_decay, grad_clip, device, seed, threads, val_fraction, val_trials, stride, windows_per_epoch,
-              val_stride, seq_len, tbptt, warmup, init_from_reference, burn_in, sequences_per_epoch, synthetic, net,
-              malloc_tuning, resume, lr_find, export_to, reproduce_from, tolerance, plugins, quiet) -> None:
+              val_stride, seq_len, tbptt, warmup, init_from_reference, burn_in, sequences_per_epoch, synthetic,
+              augment_rotation, net, malloc_tuning, resume, lr_find, export_to, reproduce_from, tolerance, plugins,
+              quiet) -> None:
     """Train Model A, B, C, the GRU or grucf on dataset trials; the best validation epoch is OUT/best.pt.
 
     Example: imubench train --model modelb --datasets broad:train,repoimu:train --epochs 50
@@ -127,7 +131,8 @@ def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, los
                           val_stride=val_stride,
                           seq_len=seq_len, tbptt=tbptt, warmup=warmup, init_from_reference=init_from_reference,
                           burn_in=burn_in,
-                          sequences_per_epoch=sequences_per_epoch, synthetic=synthetic, net=_net_options(net),
+                          sequences_per_epoch=sequences_per_epoch, synthetic=synthetic,
+                          augment_rotation=augment_rotation, net=_net_options(net),
                           resume=resume, progress=not quiet, lr_find=lr_find, malloc_tuning=malloc_tuning,
                           plugins=list(plugins), command=shlex.join(command_line(ctx)))
     except ValueError as exc:

@@ -2,6 +2,8 @@
 
 - :class:`WindowTask` (Models A/B/C): a random subset of window targets per epoch, in batches of
   windows sorted by position; the loss compares the window's one attitude with its reference.
+  With ``augment_rotation`` each window is seen by a randomly turned virtual sensor
+  (:func:`rotate_sensor_frame`), so the training attitudes are not only those of the recordings.
 - :class:`SequenceTask` (GRU, gated CF): random sequence starts per epoch; the loss is over every
   valid sample, backpropagated in ``tbptt`` chunks; optional start states (``burn_in``,
   ``init_from_reference``).
@@ -17,6 +19,7 @@ from collections.abc import Iterator
 import numpy as np
 import torch
 
+from ..core import quat as Q
 from ..core.errors import UsageError
 from ..estimators.learned.losses import get_loss
 from .config import TrainConfig
@@ -49,7 +52,10 @@ class WindowTask:
         order = rng.permutation(len(self.targets))[: self.per_epoch]
         bs = self.cfg.effective_batch_size
         for i in range(0, len(order), bs):
-            yield self.data.window_batch(np.sort(self.targets[order[i:i + bs]]), self.window)
+            batch = self.data.window_batch(np.sort(self.targets[order[i:i + bs]]), self.window)
+            if self.cfg.augment_rotation > 0:
+                batch = rotate_sensor_frame(batch, random_rotations(rng, len(batch[0]), self.cfg.augment_rotation))
+            yield batch
 
     def loss(self, net: torch.nn.Module, batch, device: torch.device) -> torch.Tensor:
         acc, gyr, fs, q = (b.to(device) for b in batch)
@@ -149,6 +155,27 @@ class SequenceTask:
                 total = total + loss.detach()
             state = tuple(x.detach() for x in state) if isinstance(state, tuple) else state.detach()
         return total
+
+
+def random_rotations(rng: np.random.Generator, n: int, max_deg: float) -> np.ndarray:
+    """``n`` unit quaternions ``w, x, y, z``: axes uniform on the sphere, angles uniform in
+    ``[0, max_deg]`` degrees."""
+    axes = rng.normal(size=(n, 3))
+    angles = np.radians(rng.uniform(0.0, max_deg, size=n))
+    return Q.from_axis_angle(axes, angles)
+
+
+def rotate_sensor_frame(batch: tuple[torch.Tensor, ...], r: np.ndarray) -> tuple[torch.Tensor, ...]:
+    """The windows ``(acc, gyr, fs, q)`` as a virtual sensor would record them whose frame s' is
+    turned by ``r`` (one quaternion s' -> s per window) against the real one, at the same place:
+    readings ``r* ⊗ v ⊗ r``, attitude ``q ⊗ r`` with its ZYX yaw removed (the targets are yaw-free;
+    removing yaw before or after ``⊗ r`` gives the same). Computed in float64, returned in float32."""
+    acc, gyr, fs, q = batch
+    rc = Q.conj(r)[:, None, :]
+    acc2 = Q.rotate(rc, acc.double().numpy())
+    gyr2 = Q.rotate(rc, gyr.double().numpy())
+    q2 = Q.remove_heading(Q.mul(q.double().numpy(), r))
+    return (torch.from_numpy(acc2).float(), torch.from_numpy(gyr2).float(), fs, torch.from_numpy(q2).float())
 
 
 def check_finite(loss: torch.Tensor) -> None:

@@ -277,3 +277,47 @@ def test_learning_curves_from_logs_and_checkpoints(tmp_path):
     png = plot_learning_curves({"run": tmp_path / "curve" / "log.csv"}, tmp_path / "img" / "c.png",
                                points={"best": res["best"]})
     assert png.stat().st_size > 1000
+
+
+def test_rotation_augmentation_is_a_turned_virtual_sensor():
+    """rotate_sensor_frame: what a sensor turned by r (s' -> s) would read at the same attitude:
+    the earth-frame vertical of every reading and the inclination of the target are preserved in
+    the new frame, norms too, the target stays yaw-free, and r = identity changes nothing."""
+    from imubench.core import quat as Q
+    from imubench.training.tasks import random_rotations, rotate_sensor_frame
+
+    rng = np.random.default_rng(5)
+    q = Q.remove_heading(Q.normalize(rng.normal(size=(6, 4))))
+    acc = (rng.normal(size=(6, 20, 3)) * 3 + [0, 0, 9.81]).astype(np.float32).astype(float)
+    gyr = rng.normal(size=(6, 20, 3)).astype(np.float32).astype(float)
+    q = q.astype(np.float32).astype(float)
+    fs = torch.full((6,), 50.0)
+    batch = (torch.from_numpy(acc).float(), torch.from_numpy(gyr).float(), fs, torch.from_numpy(q).float())
+    r = random_rotations(rng, 6, 180.0)
+    acc2, gyr2, fs2, q2 = (x.double().numpy() for x in rotate_sensor_frame(batch, r))
+    assert np.array_equal(fs2, fs.double().numpy())
+    for v, v2 in ((acc, acc2), (gyr, gyr2)):
+        up = Q.rotate(q[:, None, :], v)[..., 2]
+        up2 = Q.rotate(q2[:, None, :], v2)[..., 2]
+        assert np.allclose(up, up2, atol=2e-5) and np.allclose(np.linalg.norm(v, axis=-1), np.linalg.norm(v2, axis=-1),
+                                                                 atol=2e-5)
+    assert np.allclose(np.abs(np.sum(Q.remove_heading(q2) * q2, axis=-1)), 1.0, atol=1e-6)
+    assert not np.allclose(acc2, acc, atol=1e-2)
+    same = rotate_sensor_frame(batch, np.tile([1.0, 0.0, 0.0, 0.0], (6, 1)))
+    assert all(torch.allclose(a, b, atol=1e-6) for a, b in zip(same, batch, strict=True))
+    small = random_rotations(np.random.default_rng(0), 1000, 10.0)
+    assert Q.to_axis_angle(small)[1].max() <= np.radians(10.0) + 1e-12
+
+
+def test_rotation_augmentation_trains_reproducibly_and_is_part_of_the_fingerprint(tmp_path):
+    plain, aug = _cfg(tmp_path, "plain"), _cfg(tmp_path, "aug", augment_rotation=90.0)
+    assert plain.fingerprint() != aug.fingerprint()
+    a, b = train(aug), train(_cfg(tmp_path, "aug2", augment_rotation=90.0))
+    assert [h["train_loss"] for h in a["history"]] == [h["train_loss"] for h in b["history"]]
+    p = train(plain)
+    assert [h["train_loss"] for h in a["history"]] != [h["train_loss"] for h in p["history"]]
+    assert read_checkpoint(a["best"])["metadata"]["training"]["augment_rotation"] == 90.0
+    with pytest.raises(ValueError, match="window models"):
+        TrainConfig(model="gru", datasets=["synthetic"], out=str(tmp_path / "g"), augment_rotation=10.0)
+    with pytest.raises(ValueError, match=r"\[0, 180\]"):
+        _cfg(tmp_path, "bad", augment_rotation=200.0)
