@@ -1,10 +1,11 @@
 """imubench estimators around the learned networks, and the pretrained RIANN.
 
-``modela``, ``modelb``, ``modelc`` (window networks, look-ahead 50 samples + stride − 1) and ``gru`` (causal,
-stateful) load a checkpoint: the weights shipped in ``imubench/estimators/learned/weights/``
-by default, or any file from ``imubench train`` (``weights=PATH``). All return unit quaternions
-sensor -> earth with ZYX yaw = 0: attitude (inclination) only, no heading. ``riann`` runs the
-published RIANN network (``riann`` package, ONNX through onnxruntime).
+``modela``, ``modelb``, ``modelc`` (window networks: look-ahead half a window + stride − 1, at the
+network's input rate) and ``gru`` (causal, stateful) load a checkpoint: the weights shipped in
+``imubench/estimators/learned/weights/`` by default, or any file from ``imubench train``
+(``weights=PATH``). All return unit quaternions sensor -> earth with ZYX yaw = 0: attitude
+(inclination) only, no heading. ``riann`` runs the published RIANN network (``riann`` package,
+ONNX through onnxruntime).
 
 Seen-in-training API (for results tables): ``est.seen_trials()`` -> frozenset of
 ``"dataset/name"`` keys (or glob patterns such as ``"broad/*"``) that the estimator was trained
@@ -138,18 +139,18 @@ class WindowEstimator(_LearnedBase):
     """A window network run over every sample: batched windows, strided, slerped in between (the base
     of Models A/B/C and of any window model a :class:`~.declarations.LearnedModel` declares: set ``arch``)."""
 
-    #: the shipped weights (reduced widths, ~11 min of CPU training each; docs/learned.md) are far
-    #: from the paper's accuracy: they fail the at-rest checks by several degrees
+    #: the shipped weights (reduced widths, under 1 CPU-hour of training each; docs/learned.md) are far
+    #: from the paper's accuracy: they fail the at-rest checks (Model A by 0.2 deg, C by 3 deg)
     expected_failed_checks: ClassVar[dict[str, str]] = {
-        "check_static_tilt": "shipped window network (reduced width, ~11 min CPU training) leaves 3-10 deg of "
-                             "inclination error at rest (docs/learned.md)",
-        "check_zero_gyro": "shipped window network (reduced width, ~11 min CPU training) leaves 3-10 deg of "
-                           "inclination error at rest (docs/learned.md)",
+        "check_static_tilt": "shipped window network (reduced width, < 1 CPU-hour of training) leaves 0.7-3.5 deg "
+                             "of inclination error at rest (docs/learned.md)",
+        "check_zero_gyro": "shipped window network (reduced width, < 1 CPU-hour of training) leaves 0.7-3.5 deg "
+                           "of inclination error at rest (docs/learned.md)",
         "check_rotation_tracked": YAW_FREE_REASON,
     }
 
-    #: look-ahead of the shipped window (100 samples: 50 ahead) at the default stride 2 (+1); get_tags() has the
-    #: loaded network's
+    #: look-ahead of a native-rate 100-sample window (50 ahead) at the default stride 2 (+1); get_tags() has the
+    #: loaded network's (the shipped ones, fed at 50 Hz: 1.24 s)
     tags = EstimatorTags(family="learned", causal=False, lookahead_samples=51, trainable=True, estimates_heading=False)
     param_help = {
         "weights": "checkpoint file, or 'shipped' for the package's weights",

@@ -29,6 +29,7 @@ def test_shipped_checkpoint_metadata(arch):
     assert not leaked, f"{arch} saw BROAD test trials: {leaked}"
     assert np.isfinite(meta["val_incl_deg"]) and meta["training_seconds"] > 0
     assert meta["code_version"]["source_sha256"]
+    assert meta["val_incl_deg"] == pytest.approx(meta["val_per_trial"] and np.mean(list(meta["val_per_trial"].values())))
 
 
 @pytest.mark.parametrize("arch", ARCHS)
@@ -52,3 +53,12 @@ def test_shipped_estimators_never_saw_a_broad_test_trial(number, shared_data):
     for arch in ARCHS:
         est = get_estimator(arch, **({} if arch == "grucf" else {"device": "cpu"}))
         assert not est.saw_trial(f"broad/{names[0]}"), f"{arch} was trained or validated on broad/{names[0]}"
+
+
+@pytest.mark.parametrize("arch", ["modela", "modelb", "modelc"])
+def test_shipped_window_models_see_2_s_windows_and_declare_their_look_ahead(arch):
+    """docs/learned.md: the shipped window models are fed at 50 Hz (100-sample windows = 2 s) and look
+    1.24 s ahead at the default stride 2, i.e. 355 samples of a 285.714 Hz BROAD trial."""
+    est = get_estimator(arch, device="cpu")
+    assert est.metadata["config"]["input_rate"] == 50.0 and est.metadata["config"]["window"] == 100
+    assert est.tags.lookahead_seconds == pytest.approx(1.24) and est.tags.lookahead_for(285.714) == 355
