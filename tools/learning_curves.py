@@ -19,6 +19,9 @@ WINDOW_RUNS = {
     "Model C, 2 s windows (input 50 Hz)": "modelc-rate50.csv",
     "Model C, 1 s windows (input 100 Hz)": "modelc-rate100.csv",
     "Model C, native rate (0.35 s at 286 Hz)": "modelc-long.csv",
+    "Model C, 2 s, --synthetic 30 (stopped)": "modelc-rate50-syn30.csv",
+    "Model C, 2 s, --augment-rotation 180 (stopped)": "modelc-rate50-rot180.csv",
+    "Model C, 2 s, --augment-rotation 30": "modelc-rate50-rot30.csv",
 }
 GRU_RUNS = {"GRU, 200-epoch cosine plan": "gru-e200.csv"}
 
