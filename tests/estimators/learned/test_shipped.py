@@ -29,7 +29,7 @@ def test_shipped_checkpoint_metadata(arch):
     assert not leaked, f"{arch} saw BROAD test trials: {leaked}"
     assert np.isfinite(meta["val_incl_deg"]) and meta["training_seconds"] > 0
     assert meta["code_version"]["source_sha256"]
-    assert meta["val_incl_deg"] == pytest.approx(meta["val_per_trial"] and np.mean(list(meta["val_per_trial"].values())))
+    assert meta["val_incl_deg"] == pytest.approx(np.mean(list(meta["val_per_trial"].values())))
 
 
 @pytest.mark.parametrize("arch", ARCHS)
