@@ -3,6 +3,7 @@ changes, boxplots copied unless their inputs changed, a warm run that loads neit
 matplotlib and writes the cold run's metrics, the CLI's exit without teardown."""
 from __future__ import annotations
 
+import ast
 import hashlib
 import json
 import os
@@ -199,17 +200,26 @@ def _cli(args, env, check=True):
                           text=True, timeout=600, check=check)
 
 
+def _python(code: str, env=None) -> str:
+    """Run ``code`` in a new interpreter (nothing imported yet); its stdout. Fails on a non-zero exit."""
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    return res.stdout
+
+
+def _loaded_by_cli(args: list[str], modules: tuple[str, ...], env=None) -> list[str]:
+    """Which of ``modules`` a new interpreter holds after running ``imubench ARGS`` (exit code 0 required)."""
+    probe = ("import sys\nfrom click.testing import CliRunner\nfrom imubench.cli import main\n"
+             f"r = CliRunner().invoke(main, {list(args)!r})\nassert r.exit_code == 0, r.output\n"
+             f"print(sorted(m for m in {tuple(modules)!r} if m in sys.modules))\n")
+    return ast.literal_eval(_python(probe, env).strip().splitlines()[-1])
+
+
 def test_a_warm_cli_run_loads_neither_numba_nor_matplotlib_and_copies_its_boxplot(tmp_path):
     env = dict(os.environ, IMUBENCH_CACHE=str(tmp_path / "cache"))
     args = ["run", "-e", "madgwick,gyro", "-d", "synthetic", "-t", TRIALS]
     _cli([*args, "--out", str(tmp_path / "cold")], env)
-    probe = ("import sys\nfrom click.testing import CliRunner\nfrom imubench.cli import main\n"
-             f"r = CliRunner().invoke(main, {[*args, '--out', str(tmp_path / 'warm')]!r})\n"
-             "assert r.exit_code == 0, r.output\n"
-             "print(sorted(m for m in ('numba', 'matplotlib') if m in sys.modules))\n")
-    res = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=600)
-    assert res.returncode == 0, res.stderr
-    assert res.stdout.strip().splitlines()[-1] == "[]"
+    assert _loaded_by_cli([*args, "--out", str(tmp_path / "warm")], ("numba", "matplotlib"), env) == []
     png = "boxplot_synthetic_inclination.png"
     assert (tmp_path / "warm" / png).read_bytes() == (tmp_path / "cold" / png).read_bytes()
 
@@ -221,9 +231,7 @@ def test_kernels_compile_on_first_use_and_give_numbas_result():
              "from imubench.estimators.classical import madgwick\n"
              "k = madgwick.Madgwick.kernel\nassert 'numba' in sys.modules and k.signatures\n"
              "print(np.abs(np.linalg.norm(q, axis=1) - 1).max() < 1e-9)\n")
-    res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=600)
-    assert res.returncode == 0, res.stderr
-    assert res.stdout.strip() == "True"
+    assert _python(probe).strip() == "True"
 
 
 def test_the_cli_exits_with_the_runs_code_and_all_its_output(tmp_path):
@@ -239,14 +247,8 @@ def test_the_cli_exits_with_the_runs_code_and_all_its_output(tmp_path):
 def test_tune_loads_neither_pandas_nor_matplotlib():
     """`imubench tune` prints terminal tables only: the report and runner packages load their
     pandas-backed modules on first use of one of their names, not on import (0.6 s of imports)."""
-    probe = ("import sys\nfrom click.testing import CliRunner\nfrom imubench.cli import main\n"
-             "r = CliRunner().invoke(main, ['tune', '-e', 'madgwick', '-d', 'synthetic', '-t', 'slow_rotation_100hz', "
-             "'--grid', 'beta=0.02:0.05:2'])\n"
-             "assert r.exit_code == 0, r.output\n"
-             "print(sorted(m for m in ('pandas', 'matplotlib') if m in sys.modules))\n")
-    res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=600)
-    assert res.returncode == 0, res.stderr
-    assert res.stdout.strip().splitlines()[-1] == "[]"
+    args = ["tune", "-e", "madgwick", "-d", "synthetic", "-t", "slow_rotation_100hz", "--grid", "beta=0.02:0.05:2"]
+    assert _loaded_by_cli(args, ("pandas", "matplotlib")) == []
 
 
 def test_lazy_package_names_are_the_functions_even_after_their_module_is_imported():
@@ -255,8 +257,7 @@ def test_lazy_package_names_are_the_functions_even_after_their_module_is_importe
              "assert callable(render) and render is R.render is imubench.report.formats.render\n"
              "assert run is U.run is imubench.runner.api.run and build_tables.__module__ == 'imubench.report.tables'\n"
              "assert sorted(R.__all__) == R.__all__ and all(getattr(R, n) is not None for n in R.__all__)\n")
-    res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=600)
-    assert res.returncode == 0, res.stderr
+    _python(probe)
 
 
 def test_job_as_dict_is_asdict_plus_the_job_id():
