@@ -91,6 +91,16 @@ class DatasetAdapter:
         """The files a trial is read from (lets :meth:`fingerprint` skip loading); [] if unknown."""
         return []
 
+    def index_files(self) -> list[Path]:
+        """Files of the dataset (not of one trial) that :meth:`load_trial` reads, e.g. an index of
+        descriptions and groups; part of the decoded-trial cache's key (:mod:`.trialcache`)."""
+        return []
+
+    def cache_state(self) -> dict:
+        """What besides the files decides how this adapter decodes a trial (data root, options);
+        part of the decoded-trial cache's key (:mod:`.trialcache`)."""
+        return {"data_root": str(self.data_root), "options": getattr(self, "options", None)}
+
     def fingerprint(self, name: str) -> str:
         """Content hash of a trial's data (result cache, manifest, baselines): the dataset's name
         and the names and bytes of the files :meth:`trial_files` names, else the loaded trial's
@@ -130,7 +140,9 @@ class DatasetAdapter:
         return select_trials(names, pattern)
 
     def load(self, split: str | None = None, pattern: str | None = None) -> list[Trial]:
-        return [self.load_trial(n) for n in self.trials(split, pattern)]
+        """The trials of ``split`` matching ``pattern``, through the decoded-trial cache."""
+        from .trialcache import cached_trial
+        return [cached_trial(self, n) for n in self.trials(split, pattern)]
 
 
 def select_trials(names: list[str], pattern: str | None) -> list[str]:

@@ -58,16 +58,22 @@ class BroadDataset(CatalogAdapter):
         other = next(iter(files))
         return other, files[other]
 
-    def groups(self) -> dict[str, dict[str, Any]]:
-        """``trials.json`` ({trial: {"description", "groups"}}), searched next to the data folders."""
+    def index_files(self) -> list[Path]:
+        """``trials.json`` (descriptions and groups), the first found next to the data folders."""
         for cand in (self.path / "trials.json", self.path / "data_hdf5" / "trials.json",
                      self.path / "data_mat" / "trials.json"):
             if cand.is_file():
-                try:
-                    doc = json.loads(cand.read_text(encoding="utf-8"))
-                except (ValueError, UnicodeDecodeError) as exc:
-                    raise DatasetFormatError(cand, "trials", f"not a BROAD trials.json: {exc}") from None
-                return _check_groups(cand, doc)
+                return [cand]
+        return []
+
+    def groups(self) -> dict[str, dict[str, Any]]:
+        """``trials.json`` ({trial: {"description", "groups"}}), searched next to the data folders."""
+        for cand in self.index_files():
+            try:
+                doc = json.loads(cand.read_text(encoding="utf-8"))
+            except (ValueError, UnicodeDecodeError) as exc:
+                raise DatasetFormatError(cand, "trials", f"not a BROAD trials.json: {exc}") from None
+            return _check_groups(cand, doc)
         return {}
 
     @cached_property

@@ -58,6 +58,10 @@ class CatalogAdapter(DatasetAdapter):
         """A new adapter on the same data root with some options changed."""
         return type(self)(self.data_root, name=self.name, **{**self.options, **options})
 
+    def cache_state(self) -> dict:
+        """The data root and options, the dataset's folder and its catalogue entry."""
+        return {**super().cache_state(), "path": str(self.path), "entry": self.entry}
+
     @property
     def entry(self) -> dict[str, Any]:
         return dataset_entry(self.name)

@@ -25,7 +25,8 @@ from ..core.plugins import load_plugins
 from ..core.trial import Trial
 from ..datasets.base import dataset_class, get_dataset
 from ..datasets.config import catalogs_in_use, entry_catalog
-from ..datasets.consistency import annotate, blocking_reason, data_warnings
+from ..datasets.consistency import blocking_reason, data_warnings
+from ..datasets.trialcache import cached_trial
 from ..estimators.base import Estimator, EstimatorTags, get_estimator, list_estimators, register_estimator
 from .plan import Job, TrialRef
 from .provenance import code_version
@@ -59,7 +60,7 @@ def load_trial(ref: TrialRef) -> Trial:
         trial = apply_transforms(load_trial(TrialRef(ref.dataset, ref.name, ref.data_root, options=ref.options)),
                                  ref.transforms)
     else:
-        trial = annotate(get_dataset(ref.dataset, ref.data_root, dict(ref.options)).load_trial(ref.name))
+        trial = cached_trial(get_dataset(ref.dataset, ref.data_root, dict(ref.options)), ref.name, annotated=True)
     _TRIALS[key] = trial
     while len(_TRIALS) > _MAX_TRIALS:
         _TRIALS.popitem(last=False)

@@ -26,6 +26,7 @@ import torch
 from ..core.metrics import evaluate
 from ..core.trial import Trial
 from ..datasets.base import get_dataset, parse_dataset_spec
+from ..datasets.trialcache import cached_trial
 from ..estimators.learned import models
 from ..estimators.learned.networks import NORMALISATION, build_network
 from ..estimators.learned.windows import window_split
@@ -65,7 +66,7 @@ def _load_trials(cfg: TrainConfig) -> list[Trial]:
             key = f"{name}/{trial_name}"
             if cfg.exclude and any(fnmatch.fnmatchcase(key, p) for p in cfg.exclude):
                 continue
-            trials.append(ds.load_trial(trial_name))
+            trials.append(cached_trial(ds, trial_name))
     if not trials:
         raise ValueError(f"no trials selected from {', '.join(cfg.datasets)}"
                          + (f" with --trials {cfg.trials}" if cfg.trials else ""))

@@ -1,0 +1,154 @@
+"""The decoded-trial cache: a trial read from its published files (HDF5, MAT, CSV), validated and
+(for the runner) annotated with its physical data checks, kept as one pickle, so that the next
+load of the same files costs a file read instead of the decoding.
+
+A trial is reused only while everything that made it is unchanged. Its key hashes:
+
+- the bytes of the trial's files (:meth:`~imubench.datasets.base.DatasetAdapter.fingerprint`,
+  re-read only when a file's stat changed) and of the adapter's :meth:`index_files` (BROAD's
+  ``trials.json``), with the files' paths (a trial's ``source`` names them);
+- the adapter: its class, name, :meth:`cache_state` (data root, options, catalogue entry) and
+  the list of its trial names (a trial's number can depend on its neighbours);
+- the code: :func:`~imubench.core.codehash.code_hash` (every adapter, reader, cleanup and check
+  of the package), the versions of Python and of the packages that decode files
+  (:data:`DECODER_PACKAGES`), and :data:`FORMAT`;
+- whether the trial was annotated (:func:`~imubench.datasets.consistency.annotate`).
+
+Adapters defined outside the package (plugins) and adapters without trial files (generated
+datasets) are not cached: their code or their inputs are not covered by the key. Entries are
+written once, fsynced and renamed into place (never half-written), in
+``$IMUBENCH_TRIAL_CACHE`` (``off`` disables the cache), else ``trials/`` next to the result
+cache (:func:`~imubench.core.codehash.default_cache_dir`); an entry that cannot be read is
+decoded again and overwritten. Removing the folder only costs time.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import pickle
+import sys
+import tempfile
+import weakref
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from ..core.codehash import PACKAGE_DIR, code_hash, default_cache_dir, file_sha256, hash_memo
+from ..core.trial import Trial
+
+if TYPE_CHECKING:
+    from .base import DatasetAdapter
+
+__all__ = ["TRIAL_CACHE_ENV", "FORMAT", "DECODER_PACKAGES", "trial_cache_dir", "trial_key", "cached_trial"]
+
+TRIAL_CACHE_ENV = "IMUBENCH_TRIAL_CACHE"
+#: version of the entry layout and of what the key hashes
+FORMAT = 1
+#: packages whose version can change what a file decodes to
+DECODER_PACKAGES = ("numpy", "scipy", "h5py", "pandas")
+_ARRAYS = ("t", "gyr", "acc", "quat_ref", "mag", "eval_mask")
+_VERSIONS: dict[str, str | None] = {}
+_ADAPTER_PARTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def trial_cache_dir() -> Path | None:
+    """``$IMUBENCH_TRIAL_CACHE`` (None when it is ``off``), else ``trials/`` beside the result cache."""
+    env = os.environ.get(TRIAL_CACHE_ENV)
+    if env is not None and env.strip().lower() in ("off", "0", "no", "false", ""):
+        return None
+    return Path(env) if env else default_cache_dir().parent / "trials"
+
+
+def _version(name: str) -> str | None:
+    if name not in _VERSIONS:
+        try:
+            _VERSIONS[name] = version(name)
+        except PackageNotFoundError:
+            _VERSIONS[name] = None
+    return _VERSIONS[name]
+
+
+def _cacheable(adapter: DatasetAdapter, name: str) -> bool:
+    module = sys.modules.get(type(adapter).__module__)
+    path = getattr(module, "__file__", None)
+    return bool(path and Path(path).resolve().is_relative_to(PACKAGE_DIR) and adapter.trial_files(name))
+
+
+def _adapter_part(adapter: DatasetAdapter) -> str:
+    """The part of the key shared by an adapter's trials (computed once per adapter object)."""
+    if adapter not in _ADAPTER_PARTS:
+        cls = type(adapter)
+        payload = {
+            "format": FORMAT, "code": code_hash(), "python": list(sys.version_info[:3]),
+            "packages": {p: _version(p) for p in DECODER_PACKAGES},
+            "adapter": f"{cls.__module__}.{cls.__qualname__}", "dataset": adapter.name,
+            "state": adapter.cache_state(), "trials": adapter.trial_names(),
+            "index": [[os.path.abspath(p), file_sha256(p)] for p in adapter.index_files()],
+        }
+        _ADAPTER_PARTS[adapter] = json.dumps(payload, sort_keys=True, default=str)
+    return _ADAPTER_PARTS[adapter]
+
+
+def trial_key(adapter: DatasetAdapter, name: str, annotated: bool) -> str:
+    """The cache key (sha256 hex) of trial ``name`` as ``adapter`` loads it (module docstring)."""
+    payload = [_adapter_part(adapter), name, adapter.fingerprint(name),
+               [os.path.abspath(p) for p in adapter.trial_files(name)], annotated]
+    return hashlib.sha256(json.dumps(payload).encode()).hexdigest()
+
+
+def _read(path: Path, key: str) -> Trial | None:
+    try:
+        with open(path, "rb") as fh:
+            entry = pickle.load(fh)
+    except FileNotFoundError:
+        return None
+    except Exception:  # noqa: BLE001  (unreadable or foreign entry: decode again)
+        return None
+    if not (isinstance(entry, dict) and entry.get("key") == key and isinstance(entry.get("trial"), Trial)):
+        return None
+    trial = entry["trial"]
+    for field in _ARRAYS:
+        arr = getattr(trial, field)
+        if arr is not None:
+            arr.setflags(write=False)
+    return trial
+
+
+def _write(path: Path, key: str, trial: Trial) -> None:
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        with os.fdopen(fd, "wb") as fh:
+            pickle.dump({"key": key, "trial": trial}, fh, protocol=5)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+        tmp = None
+    except OSError:
+        pass  # a cache that cannot be written only costs time
+    finally:
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def cached_trial(adapter: DatasetAdapter, name: str, annotated: bool = False) -> Trial:
+    """Trial ``name`` of ``adapter`` (with ``meta["data_checks"]`` when ``annotated``), from the
+    cache when its key matches, else loaded (and annotated) and stored."""
+    from .consistency import annotate
+
+    root = trial_cache_dir()
+    if root is None or not _cacheable(adapter, name):
+        trial = adapter.load_trial(name)
+        return annotate(trial) if annotated else trial
+    key = trial_key(adapter, name, annotated)
+    path = root / key[:2] / f"{key}.pickle"
+    trial = _read(path, key)
+    if trial is None:
+        trial = adapter.load_trial(name)
+        if annotated:
+            trial = annotate(trial)
+        _write(path, key, trial)
+    hash_memo().save()  # the files' digests, so that the next process only stats them
+    return trial
