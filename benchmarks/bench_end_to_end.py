@@ -15,6 +15,7 @@ import psutil
 
 import imubench
 from imubench.core import codehash
+from imubench.datasets import trialcache
 from imubench.datasets.base import get_dataset, parse_dataset_spec
 from imubench.estimators.base import estimator_class
 
@@ -64,22 +65,26 @@ def timed_run(args: list[str], env: dict) -> dict:
     return {"wall_s": round(wall, 3), "peak_rss_mib": round(peak / 2**20, 1), "exit": proc.returncode}
 
 
-def remember_data_hashes(datasets: str, root: str | None, memo: str) -> None:
-    """Fill the hash memo ``memo`` with the fingerprints of every trial of ``datasets``."""
-    old = os.environ.get(codehash.HASH_MEMO_ENV)
-    os.environ[codehash.HASH_MEMO_ENV] = memo
+def remember_data(datasets: str, root: str | None, memo: str, trial_cache: str) -> None:
+    """Fill the hash memo ``memo`` with the fingerprints of every trial of ``datasets``, and the
+    decoded-trial cache ``trial_cache`` with the trials as a run reads them (annotated)."""
+    envs = {codehash.HASH_MEMO_ENV: memo, trialcache.TRIAL_CACHE_ENV: trial_cache}
+    old = {k: os.environ.get(k) for k in envs}
+    os.environ.update(envs)
     try:
         for spec in datasets.split(","):
             name, split = parse_dataset_spec(spec)
             adapter = get_dataset(name, root)
             for trial in adapter.trials(split):
                 adapter.fingerprint(trial)
+                trialcache.cached_trial(adapter, trial, annotated=True)
         codehash.hash_memo().save()
     finally:
-        if old is None:
-            os.environ.pop(codehash.HASH_MEMO_ENV)
-        else:
-            os.environ[codehash.HASH_MEMO_ENV] = old
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k)
+            else:
+                os.environ[k] = v
 
 
 def run(quick: bool = False) -> dict:
@@ -94,16 +99,24 @@ def run(quick: bool = False) -> dict:
     reps = 1 if quick else 5
     rows, scaling, warm_walls = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
-        # the data hashes are remembered once for every run (as on a user's machine after the first
-        # run over that data); cold = an empty result cache
-        env = user_env(IMUBENCH_HASH_MEMO=str(Path(tmp) / "hashes.memo"))
-        remember_data_hashes(datasets, None if quick or root is None else str(root), env["IMUBENCH_HASH_MEMO"])
         results = {}
+        # first, a run on a machine that never saw the data: no remembered hashes, no decoded trials
+        env = user_env(IMUBENCH_HASH_MEMO=str(Path(tmp) / "first.memo"),
+                       IMUBENCH_TRIAL_CACHE=str(Path(tmp) / "first-trials"), IMUBENCH_CACHE=str(Path(tmp) / "cache0"))
+        first = timed_run(base + ["-j", "1", "--out", str(Path(tmp) / "first")], env)
+        # then the data hashes and decoded trials are remembered for every run (as on a user's
+        # machine after the first run over that data); cold = an empty result cache
+        env = user_env(IMUBENCH_HASH_MEMO=str(Path(tmp) / "hashes.memo"),
+                       IMUBENCH_TRIAL_CACHE=str(Path(tmp) / "trials"))
+        remember_data(datasets, None if quick or root is None else str(root), env["IMUBENCH_HASH_MEMO"],
+                      env["IMUBENCH_TRIAL_CACHE"])
         for jobs in (1, 2):  # cold 1 and 2 workers back to back, so a background load hits both alike
             env["IMUBENCH_CACHE"] = str(Path(tmp) / f"cache{jobs}")
             results[jobs] = timed_run(base + ["-j", str(jobs), "--out", str(Path(tmp) / f"cold{jobs}")], env)
         for i in range(reps):  # warm: the same run again, 2 workers (none is started: every job is cached)
             warm_walls.append(timed_run(base + ["-j", "2", "--out", str(Path(tmp) / f"warm{i}")], env))
+        rows.append({"workers": "1, first run", "cold wall (s)": first["wall_s"],
+                     "peak RSS cold (MiB)": first["peak_rss_mib"]})
         for jobs in (1, 2):
             cold = results[jobs]
             rows.append({"workers": jobs, "cold wall (s)": cold["wall_s"], "peak RSS cold (MiB)": cold["peak_rss_mib"]})
@@ -136,7 +149,9 @@ def run(quick: bool = False) -> dict:
     return {
         "title": "End to end: imubench run over the local datasets",
         "description": (f"`imubench run -e {','.join(ests)} -d {datasets}` in a subprocess (numba kernels already "
-                        "compiled into its on-disk cache, data hashes remembered by a first run; cold = empty result "
+                        "compiled into its on-disk cache; '1, first run' = no data hashes remembered and no "
+                        "trial decoded yet, as on a machine that never saw the data; then data hashes and decoded "
+                        "trials are remembered, as after a user's first run; cold = empty result "
                         f"cache, warm = the same run again, {reps} times). Peak RSS: the whole process tree, sampled "
                         "every 50 ms."),
         "estimators": ests, "datasets": datasets,
