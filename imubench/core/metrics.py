@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import quat as Q
+from .checks import all_finite
 from .trial import Trial
 
 __all__ = ["Metric", "METRICS", "error_angles", "evaluate", "rmse_deg", "heading_offset", "checked_estimate",
@@ -92,6 +93,8 @@ def checked_estimate(trial: Trial, q_est: np.ndarray) -> np.ndarray:
     q_est = np.ascontiguousarray(q_est, dtype=np.float64)
     if q_est.shape != (trial.n, 4):
         raise ValueError(f"{trial.key}: estimate has shape {q_est.shape}, expected ({trial.n}, 4)")
+    if all_finite(q_est):
+        return q_est
     bad = ~np.all(np.isfinite(q_est), axis=1)
     if np.any(bad):
         raise ValueError(f"{trial.key}: estimate has {int(bad.sum())} non-finite rows (first at sample "

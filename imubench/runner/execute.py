@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.checks import all_finite, row_norms
 from ..core.fastmetrics import evaluate_fast
 from ..core.metrics import METRICS
 from ..core.plugins import load_plugins
@@ -88,10 +89,13 @@ def _time_limit(seconds: float | None):
 
 
 def _check_estimate(q: np.ndarray) -> str | None:
-    finite = np.all(np.isfinite(q), axis=1)
-    if not np.all(finite):
-        return f"estimate has {int((~finite).sum())} non-finite rows (first at sample {int(np.argmax(~finite))})"
-    dev = np.abs(np.linalg.norm(q, axis=1) - 1.0)
+    """Why an estimate (N, 4) cannot be scored (non-finite rows, not unit-norm), or None; one
+    pass per check where the estimate is fine (:mod:`imubench.core.checks`)."""
+    if not all_finite(q):
+        finite = np.all(np.isfinite(q), axis=1)
+        if not np.all(finite):
+            return f"estimate has {int((~finite).sum())} non-finite rows (first at sample {int(np.argmax(~finite))})"
+    dev = np.abs(row_norms(q) - 1.0)
     if dev.max() > UNIT_TOL:
         return f"estimate is not unit-norm: max ||q|-1| = {dev.max():.3g} at sample {int(np.argmax(dev))}"
     return None

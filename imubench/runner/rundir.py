@@ -25,14 +25,16 @@ import platform
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, TypedDict
+from typing import TYPE_CHECKING, Any, Literal, TypedDict
 
 import numpy as np
-import pandas as pd
 
 from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from .store import atomic_write_text, atomic_write_with
+
+if TYPE_CHECKING:  # pandas is imported where a table is read: a worker process never needs it
+    import pandas as pd
 
 try:
     import fcntl
@@ -157,6 +159,8 @@ def write_metrics(run_dir: str | os.PathLike, df: pd.DataFrame) -> None:
 
 def read_metrics(run_dir: str | os.PathLike) -> pd.DataFrame:
     """The metrics table of a run directory (parquet if present, else CSV)."""
+    import pandas as pd
+
     run_dir = Path(run_dir)
     if (run_dir / METRICS_PARQUET).is_file():
         return pd.read_parquet(run_dir / METRICS_PARQUET)

@@ -276,3 +276,14 @@ def test_job_as_dict_is_asdict_plus_the_job_id():
     d["extra"]["note"]["nested"].append(3)
     assert job.extra == {"note": {"nested": [1, 2]}}
     assert Job(job.estimator, job.trial).as_dict()["extra"] == {}
+
+
+def test_a_worker_loads_no_table_or_plot_library(tmp_path):
+    """A worker process runs jobs and returns rows: importing pandas (with pyarrow) cost each
+    worker ~0.5 s of start-up, paid again by every pool of a cold run."""
+    probe = ("import sys\nfrom imubench.runner.execute import run_jobs\nfrom imubench.runner.plan import plan_jobs\n"
+             f"jobs = plan_jobs(['madgwick', 'ekf9d', 'vqf-offline'], ['synthetic'], {TRIALS!r})\n"
+             f"rows = run_jobs(jobs, {{'cache_dir': {str(tmp_path / 'cache')!r}}})\n"
+             "assert [r['status'] for r in rows] == ['ok'] * len(jobs), rows\n"
+             "print(sorted(m for m in ('pandas', 'pyarrow', 'matplotlib') if m in sys.modules))\n")
+    assert ast.literal_eval(_python(probe).strip().splitlines()[-1]) == []
