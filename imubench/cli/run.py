@@ -84,6 +84,7 @@ def run_cmd(estimators, datasets, trials, dataset_options, data_root, out, set_,
             log_fh.flush()
 
     progress, on_progress = job_progress("imubench run", quiet)
+    on_progress, preloads = _preloading(on_progress)
 
     try:
         if click.get_current_context().get_parameter_source("executor") is ParameterSource.DEFAULT:
@@ -104,6 +105,9 @@ def run_cmd(estimators, datasets, trials, dataset_options, data_root, out, set_,
     run_dir = Path(df.attrs["run_dir"])
     tables = build_tables(df, metric)
     from ..report.plots import write_boxplots  # matplotlib only when a figure's inputs changed
+
+    for thread in preloads:
+        thread.join()
 
     cache_dir = df.attrs.get("cache_dir")
     plots = write_boxplots(tables, run_dir, store=Path(cache_dir) / "plots" if cache_dir else None)
@@ -127,6 +131,23 @@ def run_cmd(estimators, datasets, trials, dataset_options, data_root, out, set_,
     exit_without_teardown()  # every file is written and closed
     if len(failed):
         sys.exit(EXIT_JOBS_FAILED)
+
+
+def _preloading(on_progress):
+    """``on_progress`` that also starts importing matplotlib in a background thread
+    (:func:`~imubench.report.plots.preload`) the first time the run reports a job left to
+    compute: its boxplots will be drawn, and the import then overlaps the jobs instead of
+    following them. A run served from the cache never imports matplotlib. Returns the callback
+    and the list that receives the thread."""
+    started: list = []
+
+    def wrapped(done: int, total: int, failed: int) -> None:
+        if not started and done < total:
+            from ..report.plots import preload
+            started.append(preload())
+        if on_progress:
+            on_progress(done, total, failed)
+    return wrapped, started
 
 
 def _shown(path: Path) -> Path:
