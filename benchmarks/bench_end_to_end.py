@@ -162,5 +162,14 @@ def run(quick: bool = False) -> dict:
                   f"warm metrics.csv identical to the cold run's (but the `cached` column): {identical}",
                   f"peak RSS: {max(r['peak_rss_mib'] for r in results.values()):.0f} MiB (target < 2048 MiB)",
                   "every timed command runs with Python's bytecode cache on, as a user's does "
-                  "(benchmarks.common.user_env: without it imubench's modules are recompiled at every start)"],
+                  "(benchmarks.common.user_env: without it imubench's modules are recompiled at every start)",
+                  "levers of a cold run: trials come from the decoded-trial cache once a first run has decoded "
+                  "them (docs/running.md; the '1, first run' row decodes every file and runs the data checks); "
+                  "a worker process imports no pandas or pyarrow (about 0.5 s less start-up per worker); "
+                  "matplotlib is imported in a background thread from the first job on, so the boxplots do not "
+                  "wait for it after the last job",
+                  "what bounds the 2-worker speed-up: the parent's serial part (interpreter and imports, "
+                  "planning, then the tables, boxplots and run-directory files) and each worker's start-up "
+                  "(a spawned interpreter, imports, numba's start-up and its kernels' cache loads) stay, while "
+                  "the jobs halve; on a warm re-run, importing numpy, pandas and pyarrow is most of the time"],
     }

@@ -281,6 +281,70 @@ def modela_inference(trials, repeats: int, quick: bool) -> list[dict]:
 
 _TUNE_ARGS = ["tune", "--estimators", "madgwick", "--datasets", "broad", "--grid", "beta=0.01:0.30:30"]
 
+#: run in a new process: one 30-setting grid call per filter on BROAD 01-09, one thread (CPU time,
+#: best of 5) and a digest of the output bits
+_WIDE = """
+import hashlib, json, sys, time
+import numpy as np
+import imubench
+from imubench.core.parallel import LANES, run_chunks
+from imubench.estimators import get_estimator
+from imubench.estimators.classical._common import NO_MAG, initial_attitude, read_only, sample_periods
+trials = imubench.load_dataset("broad", data_root=sys.argv[1], trials="0[1-9]_*")
+cat = lambda arrs: read_only(np.concatenate(arrs))
+gyr, acc = cat([t.gyr for t in trials]), cat([t.acc for t in trials])
+dt = cat([sample_periods(t.sensors()) for t in trials])
+starts = read_only(np.concatenate([[0], np.cumsum([t.n for t in trials])]).astype(np.int64))
+rows = []
+for name, axis, top in (("madgwick", "beta", 0.3), ("mahony", "kp", 3.0)):
+    est = get_estimator(name)
+    prm = read_only(np.array([est.kernel_row({**est.get_params(), axis: v}) for v in np.linspace(0.01, top, 30)]))
+    q0 = read_only(np.stack([np.stack([initial_attitude(t.sensors(), False) for t in trials])] * 30))
+    out = np.empty((len(gyr), 4, 30))
+    call = lambda: run_chunks(lambda lo, hi: est.grid_kernel(gyr, acc, NO_MAG, dt, starts, q0, prm, out, lo, hi),
+                              30, LANES, 1)
+    call()
+    ts = []
+    for _ in range(5):
+        c = time.thread_time()
+        call()
+        ts.append(time.thread_time() - c)
+    rows.append({"filter": name, "M/s": 30 * len(gyr) / 1e6 / min(ts), "digest": hashlib.sha256(out).hexdigest()})
+print(json.dumps(rows))
+"""
+
+
+def wide_vectors() -> list[dict]:
+    """The grid kernels compiled for 512-bit vectors (LLVM's ``-prefer-256-bit`` tuning of this
+    CPU turned off through ``NUMBA_CPU_FEATURES``) against the default, each in a new process
+    with a kernel cache of its own: an opt-in a user can set, not imubench's default."""
+    import json
+    import subprocess
+    import sys
+    import tempfile
+
+    import llvmlite.binding as llvm
+
+    root = data_root()
+    if root is None:
+        return []
+    features = llvm.get_host_cpu_features().flatten()
+    if "+avx512f" not in features:
+        return []
+    res = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        wide = {"NUMBA_CPU_FEATURES": f"{features},-prefer-256-bit", "NUMBA_CPU_NAME": llvm.get_host_cpu_name()}
+        for label, extra in (("default (256-bit)", {}), ("512-bit", wide)):
+            env = user_env(IMUBENCH_NUMBA_CACHE=f"{tmp}/{len(res)}", **extra)
+            out = subprocess.run([sys.executable, "-c", _WIDE, str(root)], check=True, capture_output=True,
+                                 text=True, env=env).stdout
+            res[label] = json.loads(out.strip().splitlines()[-1])
+    base, wide = res["default (256-bit)"], res["512-bit"]
+    return [{"filter": b["filter"], "default M/s (cpu)": b["M/s"], "512-bit M/s (cpu)": w["M/s"],
+             "512-bit / default": w["M/s"] / b["M/s"], "bit-identical": b["digest"] == w["digest"]}
+            for b, w in zip(base, wide, strict=True)]
+
+
 #: run in a new process: the phases of `imubench tune` (what the CLI does, timed step by step)
 _PHASES = """
 import json, sys, time
@@ -309,7 +373,7 @@ Estimator.estimate_grid = timed(Estimator.estimate_grid, "kernel")
 S._errors = timed(S._errors, "metric")
 S.grid_search("madgwick", trials, {"beta": [0.01 + 0.01 * i for i in range(30)]})
 m.append(T())
-names = ["imports (cli, tune, numpy, numba, pandas via report)", "loading 24 BROAD trials",
+names = ["imports (cli, tune, numpy, numba)", "loading 24 BROAD trials (decoded-trial cache)",
          "numba start-up (first cached kernel)", "grid search"]
 rows = [{"phase": n, "wall s": b[0] - a[0], "cpu s": b[1] - a[1]} for n, a, b in zip(names, m[:-1], m[1:])]
 rows += [{"phase": "  of which grid kernels (estimate_grid)", "wall s": spent["kernel"], "cpu s": None},
@@ -374,6 +438,8 @@ def run(quick: bool = False) -> dict:
         wall, phases = tune_wall(repeats)
         tables["`imubench tune`, 30 β × 24 BROAD trials, new process, warm numba cache"] = wall
         tables["`imubench tune`: where the time goes (2 grid threads, one new process per run, medians)"] = phases
+        tables["Grid kernels compiled for 512-bit vectors (opt-in, not the default), BROAD trials 01–09, 30 "
+               "settings, one thread (M filter updates/s)"] = wide_vectors()
     notes = [
         "C-contiguous trials: the Trial schema copies every array to C order once, at construction; before, "
         "BROAD's MAT/HDF5 arrays were Fortran-ordered and estimate() copied them on every call ('previous').",
@@ -397,6 +463,14 @@ def run(quick: bool = False) -> dict:
         "before, 6D calls passed a writable empty magnetometer, 9D the trial's read-only one, so the same kernel "
         "was compiled and loaded twice), BROAD's trials.json is read once per load instead of once per trial "
         "and the reference quaternions are normalised in one pass (identical trials).",
+        "`imubench tune` loads its trials through the decoded-trial cache (imubench.datasets.trialcache; the "
+        "first, untimed run fills it): 24 BROAD trials in about 0.2 s instead of 1.6 s of HDF5/MAT decoding and "
+        "validation. What is left is mostly fixed: numba's start-up (in a new interpreter, importing numba and "
+        "calling one trivial cached function cost 0.40-0.70 s and 0.46-0.90 s here), then the grid kernels and "
+        "the metric pass, which read and write the (N, 4, 30) output (2.5 GB for 24 trials).",
+        "512-bit vectors: this CPU (Skylake-SP) supports AVX-512, but LLVM's tuning for it prefers 256-bit "
+        "vectors; NUMBA_CPU_FEATURES with '-prefer-256-bit' (a process-wide numba setting, so imubench leaves it "
+        "to the user) lets the grid loop use 8 lanes. Same bits (column 'bit-identical').",
         "EKF: the state (q, b and the 28 distinct covariance entries) is one tuple of 35 floats that straight-line "
         "steps generated by tools/gen_ekf_steps.py pass along, so numba keeps it in registers and stack slots: no "
         "arrays, no aliasing between P and its scratch matrices, no compiled calls that pass 14 arrays (each with "
@@ -406,6 +480,9 @@ def run(quick: bool = False) -> dict:
         "in the same order as the array kernel, so the output is bit-identical ('bit-identical to array'); "
         "filterpy twin to 1e-9 (tests). 'CPU time' columns: the thread's own CPU time, i.e. one core of its own "
         "on a machine that is shared.",
+        "EKF, what would be left: its accelerometer update costs 735 multiplications, about 480 of them in the "
+        "Joseph form of the covariance update, (I - KH) P (I - KH)^T + K R K^T; the short form P - (P H^T) K^T "
+        "needs 84 but can lose the covariance's positive definiteness to rounding, so it is not taken.",
         "window models: 256 windows per forward pass instead of 2048 (the large batch's activations cost "
         "~10^5 minor page faults per call); identical output.",
         "Model A: its per-axis branch runs axis by axis without gradient (six single-channel convolutions, each "
@@ -413,6 +490,10 @@ def run(quick: bool = False) -> dict:
         "first layer) and Mish in three in-place passes (exp, log1p, tanh) instead of torch's fused kernel, "
         "2x slower on this CPU; output within float32 rounding (max |Δq|); training keeps the grouped "
         "convolution and torch's Mish (bit-identical weights).",
+        "Model C: torch's fused Mish takes about 40% of its inference (0.99 of 2.5 s on BROAD trial 09, profiled); "
+        "Mish in three passes (exp, log1p, tanh), as Model A uses, gives 95% of the activations bit-equal and "
+        "the rest within 2 ulp, but moves Model C's quaternions by up to 6.9e-6 (synthetic trial near 90 deg of "
+        "pitch), beyond the 1e-6 bound: not taken.",
         "all ratios: medians of runs in alternation in one process; '(cpu)' columns are the calling thread's CPU "
         "time (what a one-thread candidate costs whoever else holds the core), '(wall)' columns wall time. "
         f"Machine state: load average {load_before} (1, 5, 15 min) before and {_load()} after this benchmark "
