@@ -9,6 +9,7 @@ import numpy as np
 
 import imubench
 from imubench.core.trial import Trial
+from imubench.estimators.learned.windows import resample_signal
 
 from .common import compare, data_root
 
@@ -83,14 +84,18 @@ def run(quick: bool = False) -> dict:
         sec = t["imubench"]["median_s"]
         row = {"estimator": name, "samples/s": tr.n / sec}
         if name in ("modela", "modelb", "modelc"):
-            row["windows/s"] = len(range(0, tr.n, est.stride)) / sec
+            # windows are cut from the network's input: the trial resampled to its input rate, if it has one
+            rate = float(getattr(est._net(), "input_rate", 0.0))
+            n_in = len(resample_signal(tr.acc, tr.fs, rate)[0]) if rate > 0 else tr.n
+            row["windows/s"] = len(range(0, n_in, est.stride)) / sec
             row["stride"] = est.stride
+            row["input rate (Hz)"] = rate or tr.fs
         if "riann predict_sequence" in t:
             row["riann's own samples/s"] = tr.n / t["riann predict_sequence"]["median_s"]
             row["× riann"] = t["riann predict_sequence"]["median_s"] / sec
         rows.append(row)
         compute = _one_output_s(est, tr, name, 2 if quick else 50)
-        look = est.tags.lookahead_samples
+        look = est.tags.lookahead_for(tr.fs)  # windows declared in seconds (resampled input) count too
         latency.append({"estimator": name, "compute per output (ms)": 1e3 * compute, "look-ahead (samples)": look,
                         "look-ahead (ms)": 1e3 * look / tr.fs,
                         "total latency (ms)": 1e3 * (compute + look / tr.fs)})

@@ -35,6 +35,10 @@ def test_benchmark_smoke(tmp_path):
         assert bench["tables"], name
         for rows in bench["tables"].values():
             assert rows and all(isinstance(r, dict) for r in rows)
+    # the window models' look-ahead (declared in seconds: their input is resampled) is counted
+    latency = {r["estimator"]: r for r in data["benchmarks"]["learned"]["tables"]["Real-time latency per sample"]}
+    for name in ("modela", "modelb", "modelc"):
+        assert latency[name]["look-ahead (samples)"] > 0, latency[name]
 
 
 def test_descriptions_are_whole_first_paragraphs():
