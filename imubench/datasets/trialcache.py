@@ -30,12 +30,12 @@ import pickle
 import sys
 import tempfile
 import weakref
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..core.codehash import PACKAGE_DIR, code_hash, default_cache_dir, file_sha256, hash_memo
 from ..core.trial import Trial
+from ..core.versions import package_version
 
 if TYPE_CHECKING:
     from .base import DatasetAdapter
@@ -48,7 +48,6 @@ FORMAT = 1
 #: packages whose version can change what a file decodes to
 DECODER_PACKAGES = ("numpy", "scipy", "h5py", "pandas")
 _ARRAYS = ("t", "gyr", "acc", "quat_ref", "mag", "eval_mask")
-_VERSIONS: dict[str, str | None] = {}
 _ADAPTER_PARTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
@@ -58,15 +57,6 @@ def trial_cache_dir() -> Path | None:
     if env is not None and env.strip().lower() in ("off", "0", "no", "false", ""):
         return None
     return Path(env) if env else default_cache_dir().parent / "trials"
-
-
-def _version(name: str) -> str | None:
-    if name not in _VERSIONS:
-        try:
-            _VERSIONS[name] = version(name)
-        except PackageNotFoundError:
-            _VERSIONS[name] = None
-    return _VERSIONS[name]
 
 
 def _cacheable(adapter: DatasetAdapter, name: str) -> bool:
@@ -81,7 +71,7 @@ def _adapter_part(adapter: DatasetAdapter) -> str:
         cls = type(adapter)
         payload = {
             "format": FORMAT, "code": code_hash(), "python": list(sys.version_info[:3]),
-            "packages": {p: _version(p) for p in DECODER_PACKAGES},
+            "packages": {p: package_version(p) for p in DECODER_PACKAGES},
             "adapter": f"{cls.__module__}.{cls.__qualname__}", "dataset": adapter.name,
             "state": adapter.cache_state(), "trials": adapter.trial_names(),
             "index": [[os.path.abspath(p), file_sha256(p)] for p in adapter.index_files()],

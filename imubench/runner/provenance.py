@@ -10,12 +10,12 @@ import platform
 import subprocess
 import sys
 from collections.abc import Sequence
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
 from .. import __version__
 from ..core.codehash import PACKAGE_DIR, code_hash
+from ..core.versions import package_version
 
 PACKAGES = ("numpy", "scipy", "pandas", "numba", "torch", "ahrs", "vqf", "filterpy", "riann", "onnxruntime",
             "h5py", "dask", "distributed", "matplotlib", "click", "rich", "tabulate")
@@ -23,18 +23,6 @@ PACKAGES = ("numpy", "scipy", "pandas", "numba", "torch", "ahrs", "vqf", "filter
 
 #: distributions every job runs through: arrays, compiled kernels and metrics, dataset readers
 RESULT_PACKAGES = ("numpy", "numba", "scipy", "pandas", "h5py")
-_VERSIONS: dict[str, str | None] = {}
-
-
-def package_version(name: str) -> str | None:
-    """Installed version of distribution ``name`` (None if absent), looked up once per process."""
-    if name not in _VERSIONS:
-        try:
-            _VERSIONS[name] = version(name)
-        except PackageNotFoundError:
-            _VERSIONS[name] = None
-    return _VERSIONS[name]
-
 
 def package_versions() -> dict[str, str | None]:
     return {name: package_version(name) for name in PACKAGES}

@@ -105,7 +105,8 @@ def test_options_code_and_packages_are_in_the_key(cache, broad_root, monkeypatch
     assert trialcache.trial_key(get_dataset("broad", broad_root), STEM, False) != base
     monkeypatch.undo()
     monkeypatch.setenv(trialcache.TRIAL_CACHE_ENV, str(cache))
-    monkeypatch.setitem(trialcache._VERSIONS, "h5py", "0.0")
+    real = trialcache.package_version
+    monkeypatch.setattr(trialcache, "package_version", lambda p: "0.0" if p == "h5py" else real(p))
     assert trialcache.trial_key(get_dataset("broad", broad_root), STEM, False) != base
 
 
