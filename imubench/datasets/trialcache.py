@@ -18,15 +18,19 @@ Adapters defined outside the package (plugins) and adapters without trial files 
 datasets) are not cached: their code or their inputs are not covered by the key. Entries are
 written once, fsynced and renamed into place (never half-written), in
 ``$IMUBENCH_TRIAL_CACHE`` (``off`` disables the cache), else ``trials/`` next to the result
-cache (:func:`~imubench.core.codehash.default_cache_dir`); an entry that cannot be read is
-decoded again and overwritten. Removing the folder only costs time.
+cache (:func:`~imubench.core.codehash.default_cache_dir`), one per dataset, trial and kind
+(annotated or not): a new decode (changed code, data or options) replaces the old entry, so the
+folder stays about the size of the decoded data. An entry that cannot be read is decoded again
+and overwritten. Removing the folder only costs time.
 """
 from __future__ import annotations
 
+import glob
 import hashlib
 import json
 import os
 import pickle
+import re
 import sys
 import tempfile
 import weakref
@@ -87,6 +91,11 @@ def trial_key(adapter: DatasetAdapter, name: str, annotated: bool) -> str:
     return hashlib.sha256(json.dumps(payload).encode()).hexdigest()
 
 
+def _safe(name: str) -> str:
+    """``name`` as one file-name component (other characters become ``_``)."""
+    return re.sub(r"[^A-Za-z0-9._-]", "_", name)
+
+
 def _read(path: Path, key: str) -> Trial | None:
     try:
         with open(path, "rb") as fh:
@@ -133,12 +142,16 @@ def cached_trial(adapter: DatasetAdapter, name: str, annotated: bool = False) ->
         trial = adapter.load_trial(name)
         return annotate(trial) if annotated else trial
     key = trial_key(adapter, name, annotated)
-    path = root / key[:2] / f"{key}.pickle"
+    stem = f"{_safe(name)}.{'annotated' if annotated else 'raw'}"
+    path = root / _safe(adapter.name) / f"{stem}.{key[:24]}.pickle"
     trial = _read(path, key)
     if trial is None:
         trial = adapter.load_trial(name)
         if annotated:
             trial = annotate(trial)
         _write(path, key, trial)
+        for old in path.parent.glob(f"{glob.escape(stem)}.*.pickle"):  # one entry per trial and kind
+            if old != path:
+                old.unlink(missing_ok=True)
     hash_memo().save()  # the files' digests, so that the next process only stats them
     return trial

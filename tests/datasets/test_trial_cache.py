@@ -80,6 +80,9 @@ def test_changed_data_is_decoded_again(cache, broad_root, decodes):
     new = trialcache.cached_trial(get_dataset("broad", broad_root), STEM)
     assert decodes == [STEM, STEM]
     assert not np.array_equal(old.gyr, new.gyr)
+    assert len(list(cache.rglob("*.pickle"))) == 1          # the new decode replaced the old entry
+    trialcache.cached_trial(get_dataset("broad", broad_root), STEM, annotated=True)
+    assert len(list(cache.rglob("*.pickle"))) == 2          # one per kind
 
 
 def test_a_changed_index_file_is_decoded_again(cache, broad_root, decodes):
