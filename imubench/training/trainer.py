@@ -127,7 +127,10 @@ def train(cfg: TrainConfig, log: Callable[[str], None] | None = None) -> dict[st
     task = make_task(cfg, data, window)
     meta: dict[str, Any] = {
         "arch": cfg.model, "config": net.config(), "window": window,
+        # the window's future half, in the network's input samples: at the trial's own rate, or at
+        # input_rate_hz when the input is resampled (the estimator's tags add stride and filter)
         "lookahead_samples": 0 if window is None else window_split(window)[1],
+        "input_rate_hz": rate or None,
         "normalisation": dict(NORMALISATION), "target": "reference attitude with ZYX yaw = 0, sensor -> earth",
         "loss": cfg.loss, "train_trials": [t.key for t in train_trials if t.dataset != "synthetic-random"],
         "synthetic_trials": synth_record, "val_trials": [t.key for t in val_trials],

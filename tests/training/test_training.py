@@ -76,7 +76,7 @@ def test_gru_training_path(tmp_path):
                      sequences_per_epoch=8, batch_size=4, loss="incl"))
     assert np.isfinite(res["val_incl_deg"])
     net, meta = load_checkpoint(res["best"], expected_arch="gru")
-    assert meta["window"] is None and meta["lookahead_samples"] == 0
+    assert meta["window"] is None and meta["lookahead_samples"] == 0 and meta["input_rate_hz"] is None
     est = GRUEstimator(weights=res["best"], device="cpu")
     assert est.seen_trials() == set(meta["train_trials"]) | set(meta["val_trials"])
 
@@ -248,6 +248,7 @@ def test_fixed_input_rate_trains_and_estimates_on_the_resampled_clock(tmp_path, 
                      net=dict(window=20, filters=4, lstm=3, dense=8, input_rate=50.0)))
     net, meta = load_checkpoint(res["best"], expected_arch="modelc")
     assert meta["config"]["input_rate"] == 50.0 and np.isfinite(meta["val_incl_deg"])
+    assert meta["lookahead_samples"] == 10 and meta["input_rate_hz"] == 50.0   # samples of the 50 Hz input
     half = resample_trial(moving_trial, 50.0)
     assert half.fs == pytest.approx(50.0) and abs(half.n - moving_trial.n / 2) <= 1
     data = TrainingSet([half])
