@@ -79,6 +79,11 @@ def tune_cmd(estimator, estimator_alias, datasets, grid, metric, set_, trials, d
         raise click.BadParameter(f"tune takes one estimator, got {estimator!r}", param_hint="--estimators")
 
     fixed = _fixed_params(estimator, set_)
+    # each trial's grid output is a fresh (N, 4, P) block of ~100 MB: with glibc's default
+    # thresholds every one comes from a new mmap and faults its pages in again; kept, they are reused
+    # (speed only, results unchanged)
+    from ..training.memory import tune_malloc
+    tune_malloc()
     with console.status("tuning", spinner="dots") as status:
         res = tune(estimator, datasets, grid, metric=metric, fixed=fixed, data_root=data_root, trials=trials,
                    dataset_options=dataset_options,

@@ -216,3 +216,19 @@ def test_tune_cli_user_errors():
     r = CliRunner().invoke(main, ["tune", "-e", "madgwick", "-d", "synthetic", "--grid", "beta=0.1", "--set",
                                   "mahony.kp=1"])
     assert r.exit_code == 2
+
+
+def test_the_tune_command_keeps_freed_grid_blocks(monkeypatch):
+    """`imubench tune` raises glibc's mmap/trim thresholds (each trial's (N, 4, P) block is then
+    reused instead of faulted in again); the results are the same either way."""
+    import imubench.training.memory as memory
+    calls = []
+    monkeypatch.setattr(memory, "tune_malloc", lambda *a, **k: calls.append(a) or True)
+    args = ["tune", "-e", "madgwick", "-d", "synthetic", "-t", "combined_100hz", "--grid", "beta=0.05,0.1", "-q"]
+    with_tuning = CliRunner().invoke(main, args)
+    assert with_tuning.exit_code == 0, with_tuning.output
+    assert calls == [()]
+    monkeypatch.setattr(memory, "tune_malloc", lambda *a, **k: False)
+    without = CliRunner().invoke(main, args)
+    strip = lambda out: [ln for ln in out.splitlines() if " s" not in ln]  # noqa: E731  (elapsed time)
+    assert strip(with_tuning.output) == strip(without.output)
