@@ -468,6 +468,9 @@ def run(quick: bool = False) -> dict:
         "validation. What is left is mostly fixed: numba's start-up (in a new interpreter, importing numba and "
         "calling one trivial cached function cost 0.40-0.70 s and 0.46-0.90 s here), then the grid kernels and "
         "the metric pass, which read and write the (N, 4, 30) output (2.5 GB for 24 trials).",
+        "`imubench tune` raises glibc's mmap and trim thresholds (imubench.training.memory.tune_malloc), so each "
+        "trial's ~100 MB (N, 4, P) grid block reuses freed memory instead of faulting in new pages (measured "
+        "apart, under load: minor faults 79k -> 60k, system time 1.00 -> 0.78 s; same output, tested).",
         "512-bit vectors: this CPU (Skylake-SP) supports AVX-512, but LLVM's tuning for it prefers 256-bit "
         "vectors; NUMBA_CPU_FEATURES with '-prefer-256-bit' (a process-wide numba setting, so imubench leaves it "
         "to the user) lets the grid loop use 8 lanes. Same bits (column 'bit-identical').",
