@@ -22,13 +22,15 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 __all__ = ["PACKAGE_DIR", "UPPER_UNITS", "CACHE_ENV", "HASH_MEMO_ENV", "RACY_NS", "default_cache_dir",
-           "memo_path", "HashMemo", "hash_memo", "source_files", "source_hash", "code_hash", "file_sha256"]
+           "memo_path", "HashMemo", "hash_memo", "in_package", "source_files", "source_hash", "code_hash",
+           "file_sha256"]
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 #: units of layers 3-5 (docs/architecture.md): no job runs through them
@@ -149,6 +151,13 @@ def hash_memo() -> HashMemo:
     if path not in _MEMOS:
         _MEMOS[path] = HashMemo(path)
     return _MEMOS[path]
+
+
+def in_package(cls: type) -> bool:
+    """Whether ``cls`` is defined in a module of the imubench package (so :func:`code_hash`
+    covers its source), not in a plugin, a notebook or a test."""
+    path = getattr(sys.modules.get(cls.__module__), "__file__", None)
+    return bool(path) and Path(path).resolve().is_relative_to(PACKAGE_DIR)
 
 
 def source_files(root: str | os.PathLike = PACKAGE_DIR) -> list[Path]:

@@ -142,7 +142,9 @@ class DatasetAdapter:
     def load(self, split: str | None = None, pattern: str | None = None) -> list[Trial]:
         """The trials of ``split`` matching ``pattern``, through the decoded-trial cache."""
         from .trialcache import cached_trial
-        return [cached_trial(self, n) for n in self.trials(split, pattern)]
+        trials = [cached_trial(self, n) for n in self.trials(split, pattern)]
+        hash_memo().save()  # the files' digests, once: the next process only stats the files
+        return trials
 
 
 def select_trials(names: list[str], pattern: str | None) -> list[str]:

@@ -37,7 +37,7 @@ import weakref
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..core.codehash import PACKAGE_DIR, code_hash, default_cache_dir, file_sha256, hash_memo
+from ..core.codehash import code_hash, default_cache_dir, file_sha256, in_package
 from ..core.trial import Trial
 from ..core.versions import package_version
 
@@ -64,9 +64,7 @@ def trial_cache_dir() -> Path | None:
 
 
 def _cacheable(adapter: DatasetAdapter, name: str) -> bool:
-    module = sys.modules.get(type(adapter).__module__)
-    path = getattr(module, "__file__", None)
-    return bool(path and Path(path).resolve().is_relative_to(PACKAGE_DIR) and adapter.trial_files(name))
+    return in_package(type(adapter)) and bool(adapter.trial_files(name))
 
 
 def _adapter_part(adapter: DatasetAdapter) -> str:
@@ -134,7 +132,9 @@ def _write(path: Path, key: str, trial: Trial) -> None:
 
 def cached_trial(adapter: DatasetAdapter, name: str, annotated: bool = False) -> Trial:
     """Trial ``name`` of ``adapter`` (with ``meta["data_checks"]`` when ``annotated``), from the
-    cache when its key matches, else loaded (and annotated) and stored."""
+    cache when its key matches, else loaded (and annotated) and stored. The files' digests go to
+    the process's hash memo; a caller that loads many trials saves it once
+    (:meth:`~imubench.core.codehash.HashMemo.save`), so the next process only stats them."""
     from .consistency import annotate
 
     root = trial_cache_dir()
@@ -153,5 +153,4 @@ def cached_trial(adapter: DatasetAdapter, name: str, annotated: bool = False) ->
         for old in path.parent.glob(f"{glob.escape(stem)}.*.pickle"):  # one entry per trial and kind
             if old != path:
                 old.unlink(missing_ok=True)
-    hash_memo().save()  # the files' digests, so that the next process only stats them
     return trial

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import __version__
-from ..core.codehash import PACKAGE_DIR, code_hash
+from ..core.codehash import code_hash, in_package
 from ..core.versions import package_version
 
 PACKAGES = ("numpy", "scipy", "pandas", "numba", "torch", "ahrs", "vqf", "filterpy", "riann", "onnxruntime",
@@ -70,10 +70,9 @@ def result_packages(*classes: Any) -> tuple[str, ...]:
 def _outside_source(cls: type) -> str:
     """Source of ``cls``'s module when it lives outside the imubench package (a plugin, a
     notebook); ``""`` inside, where :func:`~imubench.core.codehash.code_hash` covers it."""
-    mod = inspect.getmodule(cls)
-    path = getattr(mod, "__file__", None)
-    if path and Path(path).resolve().is_relative_to(PACKAGE_DIR):
+    if in_package(cls):
         return ""
+    mod = inspect.getmodule(cls)
     for obj in (mod, cls):
         try:
             return inspect.getsource(obj)

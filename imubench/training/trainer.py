@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..core.codehash import hash_memo
 from ..core.metrics import evaluate
 from ..core.trial import Trial
 from ..datasets.base import get_dataset, parse_dataset_spec
@@ -67,6 +68,7 @@ def _load_trials(cfg: TrainConfig) -> list[Trial]:
             if cfg.exclude and any(fnmatch.fnmatchcase(key, p) for p in cfg.exclude):
                 continue
             trials.append(cached_trial(ds, trial_name))
+    hash_memo().save()  # the files' digests, once: the next run only stats the files
     if not trials:
         raise ValueError(f"no trials selected from {', '.join(cfg.datasets)}"
                          + (f" with --trials {cfg.trials}" if cfg.trials else ""))

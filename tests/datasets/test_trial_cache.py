@@ -174,3 +174,22 @@ def test_files_are_written_whole(cache, broad_root, monkeypatch):
     monkeypatch.setattr(os, "fsync", fail)
     trialcache.cached_trial(get_dataset("broad", broad_root), STEM)
     assert not cache.exists() or not [p for p in cache.rglob("*") if p.is_file()]
+
+
+def test_loading_a_dataset_writes_the_hash_memo_once(cache, broad_root, monkeypatch, tmp_path):
+    """The digests of every trial's files go to the memo in one write per load, not one per trial."""
+    from imubench import load_dataset
+    from imubench.core import codehash
+    layouts.write_broad(broad_root / "broad", "08_undisturbed_fast_rotation_with_breaks_A",
+                        layouts.motion(285.714, 6.0, seed=7), 285.714)
+    monkeypatch.setenv(codehash.HASH_MEMO_ENV, str(tmp_path / "memo"))
+    monkeypatch.setattr(codehash, "RACY_NS", -1)               # remember files written just now
+    saves = []
+    real = codehash.HashMemo.save
+    monkeypatch.setattr(codehash.HashMemo, "save", lambda self: saves.append(1) or real(self))
+    assert len(load_dataset("broad", data_root=broad_root)) == 2
+    assert len(saves) == 1
+    monkeypatch.setattr(codehash, "_MEMOS", {})                 # the next process reads the memo file
+    ad = get_dataset("broad", broad_root)
+    [ad.fingerprint(n) for n in ad.trials()]
+    assert codehash.hash_memo().computed == 0                   # stats only, no file hashed again
