@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -29,6 +30,7 @@ from .common import compare, data_root, describe, user_env
 TITLE = "Speed levers: estimate() overhead, grid kernels, metric pass, EKF, window-model batch"
 
 FILTERS = ("madgwick", "madgwick9d", "mahony", "mahony9d", "ekf", "ekf9d")
+REPO = Path(__file__).resolve().parents[1]
 GRID_AXIS = {"madgwick": "beta", "madgwick9d": "beta", "mahony": "kp", "mahony9d": "kp"}
 
 
@@ -103,23 +105,32 @@ def _timed(candidates: dict, repeats: int) -> dict[str, dict[str, float]]:
     return {k: {"wall": statistics.median(wall[k]), "cpu": statistics.median(cpu[k])} for k in candidates}
 
 
+def grid_inputs(trials, name: str, n_set: int = 30):
+    """A grid call's inputs over ``trials`` concatenated (read-only, as estimate_grid passes them):
+    ``(est, gyr, acc, mag, dt, starts, params, q0)``, ``n_set`` settings of the filter's gain
+    (:data:`GRID_AXIS`) from 0.01 to 0.3 (beta) or 3.0 (kp)."""
+    cat = lambda arrs: read_only(np.concatenate(arrs))  # noqa: E731
+    est = get_estimator(name)
+    axis = GRID_AXIS[name]
+    gyr, acc = cat([t.gyr for t in trials]), cat([t.acc for t in trials])
+    mag = cat([t.mag for t in trials]) if est.use_mag else NO_MAG
+    dt = cat([sample_periods(t.sensors()) for t in trials])
+    starts = np.concatenate([[0], np.cumsum([t.n for t in trials])]).astype(np.int64)
+    settings = [{axis: v} for v in np.linspace(0.01, 0.3 if axis == "beta" else 3.0, n_set)]
+    prm = np.array([est.kernel_row({**est.get_params(), **s}) for s in settings])
+    q0 = np.stack([np.stack([initial_attitude(t.sensors(), est.use_mag) for t in trials])] * n_set)
+    return est, gyr, acc, mag, dt, starts, prm, q0
+
+
 def grid_kernels(trials, repeats: int, n_set: int = 30) -> list[dict]:
     """The scalar kernel over settings (the loop before lock-step), the previous lock-step kernel
     (benchmarks/baselines.py: unpadded, one thread) and today's, on 1 and 2 threads; one call over
     all trials; output bits compared with the scalar loop's."""
     rows = []
-    cat = lambda arrs: read_only(np.concatenate(arrs))  # noqa: E731  (read-only, as estimate_grid passes them)
-    gyr, acc, mag9 = cat([t.gyr for t in trials]), cat([t.acc for t in trials]), cat([t.mag for t in trials])
-    n = len(gyr)
-    dt = cat([sample_periods(t.sensors()) for t in trials])
-    starts = np.concatenate([[0], np.cumsum([t.n for t in trials])]).astype(np.int64)
     previous = {"madgwick": madgwick_grid_kernel_v1, "mahony": mahony_grid_kernel_v1}
-    for name, axis in GRID_AXIS.items():
-        est = get_estimator(name)
-        mag = mag9 if est.use_mag else NO_MAG
-        settings = [{axis: v} for v in np.linspace(0.01, 0.3 if axis == "beta" else 3.0, n_set)]
-        prm = np.array([est.kernel_row({**est.get_params(), **s}) for s in settings])
-        q0 = np.stack([np.stack([initial_attitude(t.sensors(), est.use_mag) for t in trials])] * n_set)
+    for name in GRID_AXIS:
+        est, gyr, acc, mag, dt, starts, prm, q0 = grid_inputs(trials, name, n_set)
+        n = len(gyr)
         aos = np.empty((n_set, n, 4))
         soa = {k: np.empty((n, 4, n_set)) for k in ("previous", "1 thread", "2 threads")}
         old = previous[name.replace("9d", "")]
@@ -288,20 +299,13 @@ import hashlib, json, sys, time
 import numpy as np
 import imubench
 from imubench.core.parallel import LANES, run_chunks
-from imubench.estimators import get_estimator
-from imubench.estimators.classical._common import NO_MAG, initial_attitude, read_only, sample_periods
+from benchmarks.bench_speed import grid_inputs
 trials = imubench.load_dataset("broad", data_root=sys.argv[1], trials="0[1-9]_*")
-cat = lambda arrs: read_only(np.concatenate(arrs))
-gyr, acc = cat([t.gyr for t in trials]), cat([t.acc for t in trials])
-dt = cat([sample_periods(t.sensors()) for t in trials])
-starts = read_only(np.concatenate([[0], np.cumsum([t.n for t in trials])]).astype(np.int64))
 rows = []
-for name, axis, top in (("madgwick", "beta", 0.3), ("mahony", "kp", 3.0)):
-    est = get_estimator(name)
-    prm = read_only(np.array([est.kernel_row({**est.get_params(), axis: v}) for v in np.linspace(0.01, top, 30)]))
-    q0 = read_only(np.stack([np.stack([initial_attitude(t.sensors(), False) for t in trials])] * 30))
+for name in ("madgwick", "mahony"):
+    est, gyr, acc, mag, dt, starts, prm, q0 = grid_inputs(trials, name)
     out = np.empty((len(gyr), 4, 30))
-    call = lambda: run_chunks(lambda lo, hi: est.grid_kernel(gyr, acc, NO_MAG, dt, starts, q0, prm, out, lo, hi),
+    call = lambda: run_chunks(lambda lo, hi: est.grid_kernel(gyr, acc, mag, dt, starts, q0, prm, out, lo, hi),
                               30, LANES, 1)
     call()
     ts = []
@@ -336,7 +340,7 @@ def wide_vectors() -> list[dict]:
         wide = {"NUMBA_CPU_FEATURES": f"{features},-prefer-256-bit", "NUMBA_CPU_NAME": llvm.get_host_cpu_name()}
         for label, extra in (("default (256-bit)", {}), ("512-bit", wide)):
             env = user_env(IMUBENCH_NUMBA_CACHE=f"{tmp}/{len(res)}", **extra)
-            out = subprocess.run([sys.executable, "-c", _WIDE, str(root)], check=True, capture_output=True,
+            out = subprocess.run([sys.executable, "-c", _WIDE, str(root)], check=True, capture_output=True, cwd=REPO,
                                  text=True, env=env).stdout
             res[label] = json.loads(out.strip().splitlines()[-1])
     base, wide = res["default (256-bit)"], res["512-bit"]
