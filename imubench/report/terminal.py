@@ -83,36 +83,77 @@ def _subtable(table: Table, keep: list[int], part: str = "", last: bool = True) 
     return sub
 
 
+def _parse_cells(console: Console, columns) -> None:
+    """Turn the ``columns``' markup strings into the Text that rich would render from them, once:
+    otherwise every measurement and the printing parse the markup of every cell again."""
+    for col in columns:
+        col._cells = [console.render_str(c, highlight=col.highlight) if isinstance(c, str) else c
+                      for c in col._cells]
+
+
+def _width_model(console: Console, table: Table, keys: list[int], data: list[int], whole: int):
+    """A function giving the minimum width of the part ``keys + group`` of ``table`` for a group of
+    data columns, from one measurement per column: the key columns' width plus, per data column,
+    its width measured alone, plus what joining it adds (the rule between columns, less the frame
+    its lone measurement counted), measured once. None when the model misses ``whole``, the
+    measured width of the whole table, as it would should rich add up widths otherwise."""
+    key_w = _measure(console, _subtable(table, keys))
+    alone = {i: _measure(console, _subtable(table, [i])) for i in data}
+    join = _measure(console, _subtable(table, keys + data[:1])) - key_w - alone[data[0]]
+    if key_w + sum(alone[i] + join for i in data) != whole:
+        return None
+    return lambda key_width, group: key_width + sum(alone[i] + join for i in group)
+
+
 def fit_table(table: Table, width: int, console: Console | None = None, key_columns: int = 1) -> list[Table]:
     """``table`` as one or more tables, each at most ``width`` cells wide when nothing is cut.
 
     Columns keep their cells whole (``overflow="fold"`` and never an ellipsis); the first
-    ``key_columns`` columns are repeated in every part."""
+    ``key_columns`` columns are repeated in every part. Each column is measured once
+    (:func:`_width_model`); should the sum of those widths miss the whole table's, every
+    candidate part is measured whole instead."""
     console = console or Console(width=width)
     for col in table.columns:
         col.overflow = "fold"
-    if _measure(console, table) <= width or len(table.columns) <= key_columns:
+    _parse_cells(console, table.columns[key_columns:])
+    whole = _measure(console, table)
+    if whole <= width or len(table.columns) <= key_columns:
+        _parse_cells(console, table.columns[:key_columns])
         return [table]
     keys = list(range(key_columns))
+    data = list(range(key_columns, len(table.columns)))
+    model = _width_model(console, table, keys, data, whole)
     key_limit = max(MIN_KEY_WIDTH, width // 3)
     for k in keys:                                     # long trial names wrap at their boundaries
         col = table.columns[k]
         col._cells = [wrap_name(c, key_limit) if isinstance(c, str) and "[" not in c else c for c in col._cells]
-    data = list(range(key_columns, len(table.columns)))
-    groups: list[list[int]] = []
-    for i in data:
-        if groups and _measure(console, _subtable(table, keys + groups[-1] + [i])) <= width:
-            groups[-1].append(i)
-        else:
-            groups.append([i])
+    _parse_cells(console, table.columns[:key_columns])
+    if model is None:
+        groups = _split(data, width, lambda group: _measure(console, _subtable(table, keys + group)))
+    else:
+        key_w = _measure(console, _subtable(table, keys))
+        groups = _split(data, width, lambda group: model(key_w, group))
     if len(groups) == 1:
         return [table]
     n = len(groups)
-    size = -(-len(data) // n)                           # the same number of columns in each part
-    even = [data[i:i + size] for i in range(0, len(data), size)]
-    if len(even) == n and all(_measure(console, _subtable(table, keys + g)) <= width for g in even):
-        groups = even
     return [_subtable(table, keys + g, f"part {j + 1} of {n}", last=j == n - 1) for j, g in enumerate(groups)]
+
+
+def _split(data: list[int], width: int, part_width) -> list[list[int]]:
+    """Consecutive groups of the columns ``data``, greedily as wide as ``width`` allows by
+    ``part_width(group)``; then the same number of columns in each group, when that fits too."""
+    groups: list[list[int]] = []
+    for i in data:
+        if groups and part_width(groups[-1] + [i]) <= width:
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    n = len(groups)
+    size = -(-len(data) // n)
+    even = [data[i:i + size] for i in range(0, len(data), size)]
+    if len(even) == n and all(part_width(g) <= width for g in even):
+        return even
+    return groups
 
 
 def print_table(console: Console, table: Table, key_columns: int = 1) -> None:

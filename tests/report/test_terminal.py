@@ -69,6 +69,44 @@ def test_fit_table_shows_every_cell_whole(width):
     assert out.count("the note") == 1                   # notes once, under the last part
 
 
+def _part_columns(parts: list[Table]) -> list[list[str]]:
+    return [[str(c.header) for c in p.columns] for p in parts]
+
+
+@pytest.mark.parametrize("box", ["HEAVY_HEAD", "SIMPLE", "MINIMAL", None])
+@pytest.mark.parametrize("width", [50, 80, 133])
+def test_fit_table_from_column_widths_splits_as_measuring_every_part_would(monkeypatch, box, width):
+    """The parts chosen from each column's width alone are those that measuring every candidate
+    part whole chooses (the fallback), for boxes with and without rules and edges."""
+    import rich.box
+
+    from imubench.report import terminal
+
+    def table() -> Table:
+        t = _wide_table(11)
+        t.box = getattr(rich.box, box) if box else None
+        t.columns[3].header = "a much longer header than its cells"
+        return t
+
+    fast = fit_table(table(), width, Console(width=width))
+    monkeypatch.setattr(terminal, "_width_model", lambda *args: None)
+    assert _part_columns(fast) == _part_columns(fit_table(table(), width, Console(width=width)))
+
+
+def test_fit_table_measures_each_column_once_not_each_candidate_part(monkeypatch):
+    """Splitting a table of many columns costs a number of measurements linear in its columns
+    (it was quadratic: every candidate part was measured whole)."""
+    from imubench.report import terminal
+
+    calls = []
+    measure = terminal._measure
+    monkeypatch.setattr(terminal, "_measure", lambda console, t: calls.append(len(t.columns)) or measure(console, t))
+    parts = fit_table(_wide_table(40), 80, Console(width=80))
+    assert len(parts) > 5
+    assert len(calls) <= 40 + 4
+    assert sum(calls) <= 3 * 41 + 2 * 40
+
+
 def test_fit_table_leaves_a_table_that_fits_alone():
     t = _wide_table(2)
     assert fit_table(t, 200) == [t]
