@@ -225,9 +225,12 @@ def ekf(trials, repeats: int, twin_samples: int = 3000) -> list[dict]:
 
 
 def window_batch(trials, repeats: int, quick: bool) -> list[dict]:
+    """Windows per forward pass, 2048 against the default, on the whole of BROAD trial 09: the
+    models resample their input to 50 Hz, so a 20 s excerpt made fewer windows than one large
+    batch holds and measured no batching at all."""
     import torch
     tr = trials[-1]
-    n = min(tr.n, 600 if quick else 5714)
+    n = min(tr.n, 600 if quick else tr.n)
     c = slice(0, n)
     tr = tr.replace(t=tr.t[c], gyr=tr.gyr[c], acc=tr.acc[c], mag=None, quat_ref=tr.quat_ref[c],
                     eval_mask=tr.eval_mask[c])
@@ -435,7 +438,7 @@ def run(quick: bool = False) -> dict:
         f"(M sample-settings/s)": metric_pass(trials, repeats),
         f"EKF twin: scalar steps against the previous array and dense kernels (benchmarks/baselines.py), {src}, "
         "one thread": ekf(trials, repeats),
-        "Models A/B/C: windows per forward pass (stride 2, one torch thread)": window_batch(trials, repeats, quick),
+        "Models A/B/C: windows per forward pass, the whole of BROAD trial 09 (stride 2, one torch thread)": window_batch(trials, repeats, quick),
         "Model A: inference before and now (stride 2, one torch thread)": modela_inference(trials, repeats, quick),
     }
     if not quick:
