@@ -39,6 +39,8 @@ def main(argv: list[str] | None = None) -> int:
         res["wall_s"] = round(time.perf_counter() - t0, 2)
         results["benchmarks"][name.removeprefix("bench_")] = res
         for title, rows in res.get("tables", {}).items():
+            if not rows:
+                continue
             print(f"\n{title}\n" + tabulate(rows, headers="keys", tablefmt="github", floatfmt=".4g"), flush=True)
     out = Path(args.out) if args.out else (None if args.quick else REPO / "benchmarks" / "results.json")
     if out and args.only and out.exists():
@@ -69,6 +71,8 @@ def write_performance_md(results: dict, path: Path) -> None:
         if res.get("description"):
             lines += [res["description"], ""]
         for title, rows in res.get("tables", {}).items():
+            if not rows:  # not measured on this machine (a note says why)
+                continue
             lines += [f"**{title}**", "", tabulate(rows, headers="keys", tablefmt="github", floatfmt=".4g"), ""]
         for note in res.get("notes", []):
             lines.append(f"- {note}")
