@@ -168,6 +168,11 @@ def run(quick: bool = False) -> dict:
                   "a worker process imports no pandas or pyarrow (about 0.5 s less start-up per worker); "
                   "matplotlib is imported in a background thread from the first job on, so the boxplots do not "
                   "wait for it after the last job",
+                  "levers of a warm re-run: the per-trial tables are split to the terminal's width from one "
+                  "measurement per column (it was one per candidate part, quadratic in the columns) and each "
+                  "cell's markup is parsed once (report/terminal.py): printing this suite's two tables at 80 "
+                  "columns went from 0.38 to 0.21 s (measured apart, 2026-12-23), byte-identical output at 60 to "
+                  "200 columns, with and without colour",
                   "what bounds the 2-worker speed-up: the parent's serial part (interpreter and imports, "
                   "planning, then the tables, boxplots and run-directory files) and each worker's start-up "
                   "(a spawned interpreter, imports, numba's start-up and its kernels' cache loads) stay, while "
