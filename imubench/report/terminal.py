@@ -83,12 +83,13 @@ def _subtable(table: Table, keep: list[int], part: str = "", last: bool = True) 
     return sub
 
 
-def _parse_cells(console: Console, columns) -> None:
+def _parse_cells(console: Console, table: Table, columns) -> None:
     """Turn the ``columns``' markup strings into the Text that rich would render from them, once:
-    otherwise every measurement and the printing parse the markup of every cell again."""
+    otherwise every measurement and the printing parse the markup of every cell again. (A
+    column's own ``highlight`` is newer than rich 13.0; the table's applies before.)"""
     for col in columns:
-        col._cells = [console.render_str(c, highlight=col.highlight) if isinstance(c, str) else c
-                      for c in col._cells]
+        highlight = getattr(col, "highlight", table.highlight)
+        col._cells = [console.render_str(c, highlight=highlight) if isinstance(c, str) else c for c in col._cells]
 
 
 def _width_model(console: Console, table: Table, keys: list[int], data: list[int], whole: int):
@@ -115,10 +116,10 @@ def fit_table(table: Table, width: int, console: Console | None = None, key_colu
     console = console or Console(width=width)
     for col in table.columns:
         col.overflow = "fold"
-    _parse_cells(console, table.columns[key_columns:])
+    _parse_cells(console, table, table.columns[key_columns:])
     whole = _measure(console, table)
     if whole <= width or len(table.columns) <= key_columns:
-        _parse_cells(console, table.columns[:key_columns])
+        _parse_cells(console, table, table.columns[:key_columns])
         return [table]
     keys = list(range(key_columns))
     data = list(range(key_columns, len(table.columns)))
@@ -127,7 +128,7 @@ def fit_table(table: Table, width: int, console: Console | None = None, key_colu
     for k in keys:                                     # long trial names wrap at their boundaries
         col = table.columns[k]
         col._cells = [wrap_name(c, key_limit) if isinstance(c, str) and "[" not in c else c for c in col._cells]
-    _parse_cells(console, table.columns[:key_columns])
+    _parse_cells(console, table, table.columns[:key_columns])
     if model is None:
         groups = _split(data, width, lambda group: _measure(console, _subtable(table, keys + group)))
     else:

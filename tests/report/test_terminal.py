@@ -107,6 +107,29 @@ def test_fit_table_measures_each_column_once_not_each_candidate_part(monkeypatch
     assert sum(calls) <= 3 * 41 + 2 * 40
 
 
+@pytest.mark.parametrize("highlight", [False, True])
+def test_print_table_renders_cells_as_rich_would(highlight):
+    """Cells parsed once into Text print as rich prints their markup strings: same characters and
+    styles (colour on), with the table's highlighting on or off."""
+    from imubench.report.terminal import print_table
+
+    def table() -> Table:
+        t = Table(title="t", highlight=highlight)
+        t.add_column("Trial")
+        t.add_column("[b]madgwick[/b]", justify="right")
+        t.add_column("vqf", justify="right")
+        t.add_row("09_fast", "[bold]1.23[/bold]", "0.5 (ok)")
+        t.add_row("10_slow", "2.00", "[red]failed[/red] 3")
+        return t
+
+    def out(show) -> str:
+        console = Console(width=120, record=True, force_terminal=True, color_system="truecolor")
+        show(console, table())
+        return console.export_text(styles=True)
+
+    assert out(lambda c, t: print_table(c, t)) == out(lambda c, t: c.print(t))
+
+
 def test_fit_table_leaves_a_table_that_fits_alone():
     t = _wide_table(2)
     assert fit_table(t, 200) == [t]
