@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import imubench
 
@@ -39,6 +40,12 @@ def test_benchmark_smoke(tmp_path):
     latency = {r["estimator"]: r for r in data["benchmarks"]["learned"]["tables"]["Real-time latency per sample"]}
     for name in ("modela", "modelb", "modelc"):
         assert latency[name]["look-ahead (samples)"] > 0, latency[name]
+    # the machine's two-process ceiling: every workload ran alone and paired
+    (machine,) = data["benchmarks"]["machine"]["tables"].values()
+    assert [r["workload"] for r in machine] == ["python loop", "scalar filter kernel", "SIMD grid kernel"]
+    for r in machine:
+        assert r["alone (tasks/s)"] > 0 and r["each of two at once (tasks/s)"] > 0
+        assert r["ceiling of a 2-way speed-up"] == pytest.approx(2 * r["per-copy speed, two at once / alone"])
 
 
 def test_descriptions_are_whole_first_paragraphs():
