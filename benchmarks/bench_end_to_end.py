@@ -157,7 +157,12 @@ def run(quick: bool = False) -> dict:
         "estimators": ests, "datasets": datasets,
         "speedup_2_workers": round(speedup, 2), "warm_wall_s": warm_median,
         "tables": {"Wall time and memory": rows, "Scaling (2 workers, trials repeated)": scaling},
-        "notes": [f"speed-up with 2 workers (cold): {speedup:.2f}x (target >= 1.8x)",
+        "notes": [f"speed-up with 2 workers (cold): {speedup:.2f}x (target >= 1.8x); by Amdahl's law "
+                  f"(1 worker = S + P, 2 workers = S + P/2) the part that does not shrink with a second worker "
+                  f"is S = 2 x {results[2]['wall_s']:.2f} - {results[1]['wall_s']:.2f} = "
+                  f"{2 * results[2]['wall_s'] - results[1]['wall_s']:.2f} s, which caps the speed-up at "
+                  f"(S + P) / (S + P/2) however the jobs are spread; the machine benchmark's two-process "
+                  "ceiling caps it too",
                   f"warm re-run: {warm_median:.2f} s, median of {reps} (target < 1.0 s)",
                   f"warm metrics.csv identical to the cold run's (but the `cached` column): {identical}",
                   f"peak RSS: {max(r['peak_rss_mib'] for r in results.values()):.0f} MiB (target < 2048 MiB)",
