@@ -160,9 +160,9 @@ def run(quick: bool = False) -> dict:
         "notes": [f"speed-up with 2 workers (cold): {speedup:.2f}x (target >= 1.8x); by Amdahl's law "
                   f"(1 worker = S + P, 2 workers = S + P/2) the part that does not shrink with a second worker "
                   f"is S = 2 x {results[2]['wall_s']:.2f} - {results[1]['wall_s']:.2f} = "
-                  f"{2 * results[2]['wall_s'] - results[1]['wall_s']:.2f} s, which caps the speed-up at "
-                  f"(S + P) / (S + P/2) however the jobs are spread; the machine benchmark's two-process "
-                  "ceiling caps it too",
+                  f"{2 * results[2]['wall_s'] - results[1]['wall_s']:.2f} s: the parent's serial work, each "
+                  "worker's start-up, and what two processes at once lose on this machine's cores (the machine "
+                  "benchmark measures that alone)",
                   f"warm re-run: {warm_median:.2f} s, median of {reps} (target < 1.0 s)",
                   f"warm metrics.csv identical to the cold run's (but the `cached` column): {identical}",
                   f"peak RSS: {max(r['peak_rss_mib'] for r in results.values()):.0f} MiB (target < 2048 MiB)",
