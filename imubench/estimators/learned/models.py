@@ -230,9 +230,9 @@ class GRUEstimator(_LearnedBase):
     """RIANN-style GRU trained by imubench: causal, stateful, inputs acc, gyr and dt per sample."""
 
     expected_failed_checks: ClassVar[dict[str, str]] = {
-        "check_static_tilt": "shipped GRU (24 min CPU training, 286 and 100 Hz data only) leaves 4.3 deg at rest "
-                             "at 50 Hz",
-        "check_zero_gyro": "shipped GRU (24 min CPU training) leaves 1.2 deg at rest with an exact-zero gyroscope",
+        "check_static_tilt": "shipped GRU (53 min CPU training, 286 and 100 Hz data only) leaves 2.9 deg at rest "
+                             "at 50 Hz (1.0 deg at 286 Hz)",
+        "check_zero_gyro": "shipped GRU (53 min CPU training) leaves 2.0 deg at rest with an exact-zero gyroscope",
         "check_rotation_tracked": YAW_FREE_REASON,
     }
 
