@@ -65,7 +65,7 @@ def _result(proc: subprocess.Popen) -> dict:
 def run(quick: bool = False) -> dict:
     seconds = 0.3 if quick else 4.0
     rounds = 1 if quick else 3
-    env = user_env(NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    env = user_env(NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", IMUBENCH_THREADS="1")
     load_before = _load()
     rows = []
     for workload in WORKLOADS:
@@ -86,5 +86,6 @@ def run(quick: bool = False) -> dict:
         "notes": [f"load average {load_before} before and {_load()} after (1, 5, 15 min): a load above 0 before "
                   "means another process shared the cores",
                   "the slower copy of each pair counts: a two-worker run waits for its slower worker",
-                  "numba and torch are held to one thread per process (NUMBA_NUM_THREADS=1, OMP_NUM_THREADS=1)"],
+                  "numba, torch and imubench's grid threads are held to one thread per process "
+                  "(NUMBA_NUM_THREADS=1, OMP_NUM_THREADS=1, IMUBENCH_THREADS=1)"],
     }
