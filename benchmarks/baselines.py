@@ -595,5 +595,5 @@ def grid_metrics_v1(q_est, q_ref, eval_mask, metrics):
     out, offsets = np.empty((q_est.shape[0], 5)), np.empty(q_est.shape[0])
     aos = np.empty(q_est.shape)
     _settings_outermost(np.asarray(q_est).transpose(1, 2, 0), aos)
-    _grid_metrics(aos, np.where(mask[:, None], q_ref, 0.0), mask, want, out, offsets)
+    _grid_metrics(aos, np.where(mask[:, None], q_ref, 0.0), np.empty((0, 4)), mask, want, out, offsets)
     return out

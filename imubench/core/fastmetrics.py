@@ -63,8 +63,19 @@ def _yawfree(w, x, y, z):  # pragma: no cover - compiled
 
 
 @njit(fastmath=False)
-def _grid_metrics(q_est, q_ref, mask, want, out, offsets):  # pragma: no cover - compiled
+def _yawfree_rows(q, mask, out):  # pragma: no cover - compiled
+    """``out[k] = _yawfree(q[k])`` for the samples ``mask`` selects (the others are left as they are)."""
+    for k in range(q.shape[0]):
+        if mask[k]:
+            out[k, 0], out[k, 1], out[k, 2], out[k, 3] = _yawfree(q[k, 0], q[k, 1], q[k, 2], q[k, 3])
+
+
+@njit(fastmath=False)
+def _grid_metrics(q_est, q_ref, ref_free, mask, want, out, offsets):  # pragma: no cover - compiled
+    """``ref_free``: the yaw-free reference of every masked sample (:func:`_yawfree_rows`), or
+    (0, 4) to compute it per sample and setting here; the same bits either way."""
     n = q_ref.shape[0]
+    free_given = ref_free.shape[0] > 0
     for p in range(q_est.shape[0]):
         finite = True
         for k in range(n):
@@ -107,7 +118,10 @@ def _grid_metrics(q_est, q_ref, mask, want, out, offsets):  # pragma: no cover -
                     s_cos += 1.0
             if want[4]:
                 a = _yawfree(q_est[p, k, 0], q_est[p, k, 1], q_est[p, k, 2], q_est[p, k, 3])
-                b = _yawfree(q_ref[k, 0], q_ref[k, 1], q_ref[k, 2], q_ref[k, 3])
+                if free_given:
+                    b = (ref_free[k, 0], ref_free[k, 1], ref_free[k, 2], ref_free[k, 3])
+                else:
+                    b = _yawfree(q_ref[k, 0], q_ref[k, 1], q_ref[k, 2], q_ref[k, 3])
                 fw, fx, fy, fz = _err(a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3])
                 f = _total(fw, fx, fy, fz)
                 s_free += f * f
@@ -323,6 +337,28 @@ def grid_metrics(q_est: np.ndarray, q_ref: np.ndarray, eval_mask: np.ndarray,
     return out
 
 
+#: the reference side of the trial scored last: (quat_ref, eval_mask, mask, masked reference,
+#: yaw-free reference). The runner scores a trial's estimators one after another, and a Trial's
+#: arrays are read-only copies, so the same arrays mean the same values.
+_LAST_REFERENCE: list[tuple | None] = [None]
+
+
+def _reference(trial) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The evaluated samples (``eval_mask`` and a finite reference), the reference with the
+    others zeroed, and its yaw-free form: computed once per trial, not once per estimator."""
+    last = _LAST_REFERENCE[0]
+    if last is not None and last[0] is trial.quat_ref and last[1] is trial.eval_mask:
+        return last[2], last[3], last[4]
+    q_ref = trial.quat_ref
+    mask = np.ascontiguousarray(trial.eval_mask & np.all(np.isfinite(q_ref), axis=1))
+    ref = np.where(mask[:, None], q_ref, 0.0)
+    ref_free = np.zeros_like(ref)
+    _yawfree_rows(ref, mask, ref_free)
+    if not (trial.quat_ref.flags.writeable or trial.eval_mask.flags.writeable):
+        _LAST_REFERENCE[0] = (trial.quat_ref, trial.eval_mask, mask, ref, ref_free)
+    return mask, ref, ref_free
+
+
 def evaluate_fast(trial, q_est: np.ndarray) -> dict[str, float]:
     """:func:`imubench.core.metrics.evaluate` in one compiled pass (same keys, equal to rounding).
 
@@ -331,12 +367,10 @@ def evaluate_fast(trial, q_est: np.ndarray) -> dict[str, float]:
     from .metrics import checked_estimate
 
     q_est = checked_estimate(trial, q_est)
-    q_ref = trial.quat_ref
-    mask = np.ascontiguousarray(trial.eval_mask & np.all(np.isfinite(q_ref), axis=1))
+    mask, ref, ref_free = _reference(trial)
     out = np.empty((1, len(FAST_METRICS)))
     offsets = np.empty(1)
-    _grid_metrics(q_est[None], np.where(mask[:, None], q_ref, 0.0), mask, np.ones(len(FAST_METRICS), bool),
-                  out, offsets)
+    _grid_metrics(q_est[None], ref, ref_free, mask, np.ones(len(FAST_METRICS), bool), out, offsets)
     res = {m: float(out[0, j]) for j, m in enumerate(FAST_METRICS)}
     res["heading_offset_deg"] = float(np.degrees(offsets[0]))
     res["n_eval"] = int(mask.sum())

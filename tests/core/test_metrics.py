@@ -106,3 +106,33 @@ def test_compiled_evaluate_handles_nan_reference_and_refuses_nan_estimate(ref):
     est[7] = np.nan
     with pytest.raises(ValueError, match="non-finite"):
         evaluate_fast(trial, est)
+
+
+def test_compiled_evaluate_reuses_a_trials_reference_with_the_same_bits(synthetic_trials):
+    """The reference side (mask, masked and yaw-free reference) is computed once per trial and
+    reused for its next estimates: interleaving trials, or clearing the memo, changes no bit, and
+    the yaw-free reference computed per sample by the kernel (as the grid baseline does) equals it."""
+    import imubench
+    from imubench.core import fastmetrics as F
+
+    trials = synthetic_trials[:3]
+    ests = {t.name: [imubench.get_estimator(n).estimate(t) for n in ("madgwick", "mahony")] for t in trials}
+
+    def fresh(trial, q):
+        F._LAST_REFERENCE[0] = None
+        return F.evaluate_fast(trial, q)
+
+    expected = {(t.name, i): fresh(t, q) for t in trials for i, q in enumerate(ests[t.name])}
+    for i in (0, 1):                                    # trial after trial, each with its own memo entry
+        for t in trials:
+            assert F.evaluate_fast(t, ests[t.name][i]) == expected[(t.name, i)]
+    for t in trials:                                    # the same trial twice in a row: the memo is used
+        first = F.evaluate_fast(t, ests[t.name][0])
+        assert F._LAST_REFERENCE[0][0] is t.quat_ref
+        assert F.evaluate_fast(t, ests[t.name][1]) == expected[(t.name, 1)] and first == expected[(t.name, 0)]
+    t = trials[0]
+    mask, ref, free = F._reference(t)
+    out, off = np.empty((1, 5)), np.empty(1)
+    want = np.ones(5, bool)
+    F._grid_metrics(ests[t.name][0][None], ref, np.empty((0, 4)), mask, want, out, off)
+    assert out[0].tolist() == [expected[(t.name, 0)][m] for m in F.FAST_METRICS]
