@@ -157,12 +157,7 @@ def run(quick: bool = False) -> dict:
         "estimators": ests, "datasets": datasets,
         "speedup_2_workers": round(speedup, 2), "warm_wall_s": warm_median,
         "tables": {"Wall time and memory": rows, "Scaling (2 workers, trials repeated)": scaling},
-        "notes": [f"speed-up with 2 workers (cold): {speedup:.2f}x (target >= 1.8x); by Amdahl's law "
-                  f"(1 worker = S + P, 2 workers = S + P/2) the part that does not shrink with a second worker "
-                  f"is S = 2 x {results[2]['wall_s']:.2f} - {results[1]['wall_s']:.2f} = "
-                  f"{2 * results[2]['wall_s'] - results[1]['wall_s']:.2f} s: the parent's serial work, each "
-                  "worker's start-up, and what two processes at once lose on this machine's cores (the machine "
-                  "benchmark measures that alone)",
+        "notes": [f"speed-up with 2 workers (cold): {speedup:.2f}x (target >= 1.8x)",
                   f"warm re-run: {warm_median:.2f} s, median of {reps} (target < 1.0 s)",
                   f"warm metrics.csv identical to the cold run's (but the `cached` column): {identical}",
                   f"peak RSS: {max(r['peak_rss_mib'] for r in results.values()):.0f} MiB (target < 2048 MiB)",
@@ -178,8 +173,12 @@ def run(quick: bool = False) -> dict:
                   "cell's markup is parsed once (report/terminal.py): printing this suite's two tables at 80 "
                   "columns went from 0.38 to 0.21 s (measured apart, 2026-12-23), byte-identical output at 60 to "
                   "200 columns, with and without colour",
-                  "what bounds the 2-worker speed-up: the parent's serial part (interpreter and imports, "
-                  "planning, then the tables, boxplots and run-directory files) and each worker's start-up "
-                  "(a spawned interpreter, imports, numba's start-up and its kernels' cache loads) stay, while "
-                  "the jobs halve; on a warm re-run, importing numpy, pandas and pyarrow is most of the time"],
+                  "what bounds the 2-worker speed-up: by Amdahl's law (1 worker = S + P, 2 workers = S + P/2) "
+                  f"the part that does not shrink is S = 2 x {results[2]['wall_s']:.2f} - "
+                  f"{results[1]['wall_s']:.2f} = {2 * results[2]['wall_s'] - results[1]['wall_s']:.2f} s: the "
+                  "parent's serial part (interpreter and imports, planning, then the tables, boxplots and "
+                  "run-directory files), each worker's start-up (a spawned interpreter, imports, numba's start-up "
+                  "and its kernels' cache loads), and what two processes at once lose on the machine's cores "
+                  "(the machine benchmark measures that alone), while the jobs halve; on a warm re-run, "
+                  "importing numpy, pandas and pyarrow is most of the time"],
     }

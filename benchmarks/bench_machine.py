@@ -10,12 +10,11 @@ import json
 import os
 import subprocess
 import sys
-import time
 
 from .common import REPO, describe, user_env
 
-#: run in a new process: WORKLOAD's task after a warm-up, timed for about SECONDS of CPU; prints
-#: one JSON line {"per_s": tasks per CPU second, "wall_per_s": tasks per wall second}
+#: run in a new process: WORKLOAD's task after a warm-up, repeated for about SECONDS of CPU; prints
+#: the tasks per wall second
 _TASK = """
 import json, sys, time
 workload, seconds = sys.argv[1], float(sys.argv[2])
@@ -40,7 +39,7 @@ c0, t0, n = time.process_time(), time.perf_counter(), 0
 while time.process_time() - c0 < seconds:
     task()
     n += 1
-print(json.dumps({"per_s": n / (time.process_time() - c0), "wall_per_s": n / (time.perf_counter() - t0)}))
+print(json.dumps(n / (time.perf_counter() - t0)))
 """
 
 WORKLOADS = ("python loop", "scalar filter kernel", "SIMD grid kernel")
@@ -55,7 +54,7 @@ def _start(workload: str, seconds: float, env: dict) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def _result(proc: subprocess.Popen) -> dict:
+def _result(proc: subprocess.Popen) -> float:
     out, err = proc.communicate()
     if proc.returncode:
         raise RuntimeError(f"benchmark task failed ({proc.returncode}): {err[-2000:]}")
@@ -71,13 +70,12 @@ def run(quick: bool = False) -> dict:
     for workload in WORKLOADS:
         alone, paired = [], []
         for _ in range(rounds):  # alone and paired in alternation, so a drifting load hits both
-            alone.append(_result(_start(workload, seconds, env))["wall_per_s"])
+            alone.append(_result(_start(workload, seconds, env)))
             pair = [_start(workload, seconds, env) for _ in range(2)]
-            paired.append(min(_result(p)["wall_per_s"] for p in pair))
+            paired.append(min(_result(p) for p in pair))
         a, p = sorted(alone)[len(alone) // 2], sorted(paired)[len(paired) // 2]
         rows.append({"workload": workload, "alone (tasks/s)": a, "each of two at once (tasks/s)": p,
                      "per-copy speed, two at once / alone": p / a, "ceiling of a 2-way speed-up": 2 * p / a})
-        time.sleep(0.1)
     return {
         "title": "The machine: what two processes at once give",
         "description": describe(__doc__),

@@ -49,16 +49,21 @@ def column_groups(widths: list[int], key_width: int, width: int, per_column: int
     """Greedy split of data columns (``widths``, cell widths) into consecutive groups that fit
     ``width`` next to a key column of ``key_width``; ``per_column`` is the padding and rule
     each column adds, ``frame`` the outer border. A column too wide alone gets a group of its own."""
+    base = frame + key_width
+    return _greedy(list(range(len(widths))), width,
+                   lambda group: base + sum(widths[i] + per_column for i in group)) or [[]]
+
+
+def _greedy(data: list[int], width: int, part_width) -> list[list[int]]:
+    """Consecutive groups of the columns ``data``, each as wide as ``width`` allows by
+    ``part_width(group)``; a column too wide alone gets a group of its own."""
     groups: list[list[int]] = []
-    used = frame + key_width
-    for i, w in enumerate(widths):
-        if groups and used + w + per_column <= width:
+    for i in data:
+        if groups and part_width(groups[-1] + [i]) <= width:
             groups[-1].append(i)
-            used += w + per_column
         else:
             groups.append([i])
-            used = frame + key_width + per_column + w
-    return groups or [[]]
+    return groups
 
 
 def _measure(console: Console, table: Table) -> int:
@@ -141,14 +146,9 @@ def fit_table(table: Table, width: int, console: Console | None = None, key_colu
 
 
 def _split(data: list[int], width: int, part_width) -> list[list[int]]:
-    """Consecutive groups of the columns ``data``, greedily as wide as ``width`` allows by
-    ``part_width(group)``; then the same number of columns in each group, when that fits too."""
-    groups: list[list[int]] = []
-    for i in data:
-        if groups and part_width(groups[-1] + [i]) <= width:
-            groups[-1].append(i)
-        else:
-            groups.append([i])
+    """:func:`_greedy` groups of ``data``; then the same number of columns in each group, when
+    that fits too."""
+    groups = _greedy(data, width, part_width)
     n = len(groups)
     size = -(-len(data) // n)
     even = [data[i:i + size] for i in range(0, len(data), size)]
