@@ -501,13 +501,20 @@ def run(quick: bool = False) -> dict:
         "arrays, no aliasing between P and its scratch matrices, no compiled calls that pass 14 arrays (each with "
         "its reference count), no loops; the hot loop's LLVM IR calls only sqrt and atan2 (cos/sin for steps "
         "beyond 0.25 rad). Measured once apart (CPU time, load 10-11): inlining the array kernel's two update "
-        "helpers alone gives 1.45x (6D) / 1.39x (9D); the scalar state the rest, to 2.1x / 2.2x. Same products "
-        "in the same order as the array kernel, so the output is bit-identical ('bit-identical to array'); "
-        "filterpy twin to 1e-9 (tests). 'CPU time' columns: the thread's own CPU time, i.e. one core of its own "
-        "on a machine that is shared.",
-        "EKF, what would be left: its accelerometer update costs 735 multiplications, about 480 of them in the "
-        "Joseph form of the covariance update, (I - KH) P (I - KH)^T + K R K^T; the short form P - (P H^T) K^T "
-        "needs 84 but can lose the covariance's positive definiteness to rounding, so it is not taken.",
+        "helpers alone gives 1.45x (6D) / 1.39x (9D); the scalar state the rest, to 2.1x / 2.2x (the predict "
+        "step's products are still the array kernel's, term by term). Filterpy twin to 1e-9 (tests); 'CPU time' "
+        "columns: the thread's own CPU time, i.e. one core of its own on a machine that is shared.",
+        "EKF covariance update, multiplied out: the Joseph form (I - KH) P (I - KH)^T + K R K^T equals "
+        "P - K C^T + (K S - C) K^T (C = P H^T, S = H C + R) for any gain K, so the twin computes that: the "
+        "accelerometer update needs 474 multiplications instead of 735 and the heading update 143 instead of "
+        "460: against the array kernel in the same run, the product form gave 1.75-1.79x (6D) and 1.44-1.46x (9D), "
+        "the multiplied-out form 2.06x and 2.28-2.39x (CPU time, 2026-12-23, two runs each, a training on the "
+        "other core): 1.16x and 1.6x from this lever. It is not the short form P - K C^T, which is "
+        "the same only for the exact optimal gain: the term (K S - C) K^T is the gain's rounding error, and the "
+        "Joseph form's property that an error dK of the gain moves P by dK S dK^T only (no first-order, "
+        "non-symmetric change) is kept (tests/estimators/test_ekf_steps.py feeds an arbitrary K). It rounds "
+        "differently from the array kernel: column 'bit-identical to array' is False, 'max |Δq| vs dense' and "
+        "the filterpy column give the difference.",
         "window models: 256 windows per forward pass instead of 2048 (the large batch's activations cost "
         "~10^5 minor page faults per call); identical output.",
         "Model A: its per-axis branch runs axis by axis without gradient (six single-channel convolutions, each "

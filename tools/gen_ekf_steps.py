@@ -4,12 +4,14 @@ straight-line scalar code (issue 17).
 The steps carry the state as one tuple of 35 floats, ``(q_w, q_x, q_y, q_z, b_x, b_y, b_z)`` and
 the upper triangle of the symmetric covariance ``P`` row by row (``p00, p01, …, p06, p11, …,
 p66``), so numba keeps it in registers: no arrays, no loads and stores through pointers that
-might alias, no loops. The products are the array kernel's (``benchmarks/baselines.py``,
-``ekf_kernel_arrays``) written out term by term in the same order, with the known zero and
-identity blocks left out; the accelerometer update is specialised to its measurement
-``q* ⊗ e_z ⊗ q`` (``dy = 0``, ``dz = 1``). Only additions of an exact ``0.0`` and factors of an
-exact ``0`` or ``1`` differ from the array kernel, which can flip the sign of an exact zero and
-nothing else, so both compute the same bits on finite data.
+might alias, no loops. The known zero and identity blocks are left out, and the accelerometer
+update is specialised to its measurement ``q* ⊗ e_z ⊗ q`` (``dy = 0``, ``dz = 1``). The predict
+step's products are the array kernel's (``benchmarks/baselines.py``, ``ekf_kernel_arrays``) term by
+term in the same order. The updates' covariance step is the Joseph form multiplied out,
+``P − K Cᵀ + (K S − C) Kᵀ`` (:func:`joseph`): the same value as the array kernel's
+``(I − K H) P (I − K H)ᵀ + K R Kᵀ`` for any gain, in 474 instead of 735 multiplications for the
+accelerometer update and 143 instead of 460 for the heading update; it rounds differently
+(≤ 1e-11 in q against the array kernel, tested).
 
 Usage: ``python tools/gen_ekf_steps.py`` (rewrite the module) or ``--check`` (exit 1 when the
 module is not what this script writes; ``tests/estimators/test_ekf_steps.py`` runs it).
@@ -94,35 +96,30 @@ def pack(names: list[str]) -> list[str]:
     return tuple_lines(names, "    return ")
 
 
-def joseph(nz: int, K: list[list[Entry]], H: list[list[Entry]], r: str) -> list[str]:
-    """The end of an update with ``nz`` rows (filterpy's equations, Joseph form, ``R = r I``):
-    ``x += K y``; ``G`` (7, 4): the first four columns of ``I − K H`` (``H`` is zero in the bias
-    columns); ``T = (I − K H) P``; ``P = T (I − K H)ᵀ + r K Kᵀ``; ``q`` renormalised."""
+def joseph(nz: int, K: list[list[Entry]], C: list[list[Entry]], S: list[list[Entry]]) -> list[str]:
+    """The end of an update with ``nz`` rows (filterpy's equations, Joseph form): ``x += K y``,
+    then ``P = (I − K H) P (I − K H)ᵀ + K R Kᵀ`` as ``P = T + V Kᵀ`` with ``T = P − K Cᵀ`` and
+    ``V = K S − C`` (``C = P Hᵀ``, ``S = H C + R``, both symmetric forms of the same products).
+    Multiplied out, that is ``P − K Cᵀ − C Kᵀ + K S Kᵀ``: the Joseph form for whatever gain ``K``
+    was computed, not only the optimal one (for which ``V = 0`` and it reduces to the short
+    form ``P − K Cᵀ``); an error δK of the gain changes ``P`` by ``δK S δKᵀ`` only. ``q`` is
+    renormalised."""
     ys = [(1, f"y{j}") for j in range(nz)]
     L = ["    # x += K y"]
     for i in range(7):
         L += assign(STATE[i], f"{STATE[i]} + " + (f"({dot(list(zip(K[i], ys, strict=True)))})" if nz > 1
                                                    else dot([(K[i][0], ys[0])])))
-    L.append("    # G = the first four columns of I − K H")
+    L.append("    # V = K S − C: the residual of the gain equation K S = C")
     for i in range(7):
-        for j in range(4):
-            s = dot([(K[i][m], H[m][j]) for m in range(nz)])
-            L += assign(f"g{i}{j}", f"1.0 - ({s})" if i == j else f"-({s})" if nz > 1 else f"-{s}")
-    L.append("    # T = (I − K H) P: G times P's first four rows, plus row i of P for the bias rows")
-    for i in range(7):
-        for j in range(7):
-            if j >= 4 and i > j:  # T below the diagonal of the bias block is never read
-                continue
-            s = dot([((1, f"g{i}{m}"), p(m, j)) for m in range(4)])
-            L += assign(f"t{i}{j}", s + (f" + {p(i, j)[1]}" if i >= 4 else ""))
-    L.append("    # P = T (I − K H)ᵀ + r K Kᵀ (upper triangle)")
+        for m in range(nz):
+            s = dot([(K[i][l], S[l][m]) for l in range(nz)])
+            L += assign(f"v{i}{m}", f"{s} - {C[i][m][1]}")
+    L.append("    # P = (P − K Cᵀ) + V Kᵀ (upper triangle)")
     for i in range(7):
         for j in range(i, 7):
-            s = dot([((1, f"t{i}{m}"), (1, f"g{j}{m}")) for m in range(4)])
-            if j >= 4:
-                s += f" + t{i}{j}"
-            kk = dot([(K[i][m], K[j][m]) for m in range(nz)])
-            L += assign(p(i, j)[1], f"{s} + {r} * ({kk})")
+            kc = dot([(K[i][m], C[j][m]) for m in range(nz)])
+            vk = dot([((1, f"v{i}{m}"), K[j][m]) for m in range(nz)])
+            L += assign(p(i, j)[1], f"{p(i, j)[1]} - ({kc}) + ({vk})" if nz > 1 else f"{p(i, j)[1]} - {kc} + {vk}")
     L += ["    n = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)",
           "    w, qx, qy, qz = w / n, qx / n, qy / n, qz / n"]
     return L
@@ -208,12 +205,13 @@ def accel_update() -> list[str]:
         for j in range(3):
             L += assign(f"k{i}{j}", dot([(C[i][m], (1, f"i{m}{j}")) for m in range(3)]))
     L += ["    y0, y1, y2 = zx - h0, zy - h1, zz - h2"]
-    return L + joseph(3, K, H, "r") + pack(STATE)
+    return L + joseph(3, K, C, [[(1, f"s{i}{j}") for j in range(3)] for i in range(3)]) + pack(STATE)
 
 
 def heading_update() -> list[str]:
     H = [[(1, f"h{j}") for j in range(4)]]
     K = [[(1, f"k{i}")] for i in range(7)]
+    C = [[(1, f"c{i}")] for i in range(7)]
     L = ['def heading_update(s, mx, my, mz, rm):  # pragma: no cover - compiled',
          '    """The scalar heading update with the unit field (mx, my, mz) (sensor frame),',
          '    ``R = rm / (u² + v²)`` and the tilt-decoupled ``H = (2z, 2y, −2x, −2w, 0, 0, 0)``; the',
@@ -228,13 +226,13 @@ def heading_update() -> list[str]:
           "        return s",
           "    h0, h1, h2, h3 = 2.0 * qz, 2.0 * qy, -2.0 * qx, -2.0 * w",
           "    r = rm / n2",
-          "    # K = P Hᵀ / (H P Hᵀ + r)"]
+          "    # C = P Hᵀ, S = H C + r, K = C / S"]
     for i in range(7):
-        L += assign(f"k{i}", dot([(p(i, m), H[0][m]) for m in range(4)]))
-    L += ["    si = 1.0 / (h0 * k0 + h1 * k1 + h2 * k2 + h3 * k3 + r)"]
-    L += [f"    k{i} = k{i} * si" for i in range(7)]
+        L += assign(f"c{i}", dot([(p(i, m), H[0][m]) for m in range(4)]))
+    L += ["    s_ = h0 * c0 + h1 * c1 + h2 * c2 + h3 * c3 + r", "    si = 1.0 / s_"]
+    L += [f"    k{i} = c{i} * si" for i in range(7)]
     L += ["    y0 = -math.atan2(u, v)"]
-    return L + joseph(1, K, H, "r") + pack(STATE)
+    return L + joseph(1, K, C, [[(1, "s_")]]) + pack(STATE)
 
 
 def initial_state() -> list[str]:

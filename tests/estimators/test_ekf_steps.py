@@ -39,6 +39,40 @@ def test_module_is_what_the_generator_writes():
     assert main(["--check"]) == 0
 
 
+@pytest.mark.parametrize("nz", [1, 3])
+def test_covariance_update_is_the_joseph_form_for_any_gain(nz):
+    """The generated end of an update, ``P − K Cᵀ + (K S − C) Kᵀ``, equals
+    ``(I − K H) P (I − K H)ᵀ + r K Kᵀ`` for an arbitrary gain ``K``, not only the optimal one
+    (the short form ``P − K Cᵀ`` fails this): a gain computed with rounding errors is still
+    propagated as the Joseph form propagates it."""
+    joseph = runpy.run_path(str(GENERATOR))["joseph"]
+    rng = np.random.default_rng(nz)
+    A = rng.normal(size=(7, 7))
+    P = A @ A.T + np.eye(7)
+    H = np.zeros((nz, 7))
+    H[:, :4] = rng.normal(size=(nz, 4))
+    r = 0.37
+    C = P @ H.T
+    S = H @ C + r * np.eye(nz)
+    K = rng.normal(size=(7, nz))  # not C S⁻¹
+    names = {f"p{i}{j}": P[i, j] for i in range(7) for j in range(i, 7)}
+    names.update({f"k{i}{m}": K[i, m] for i in range(7) for m in range(nz)})
+    names.update({f"c{i}{m}": C[i, m] for i in range(7) for m in range(nz)})
+    names.update({f"s{i}{m}": S[i, m] for i in range(nz) for m in range(nz)})
+    names.update({f"y{m}": 0.0 for m in range(nz)})
+    names.update(w=0.5, qx=0.5, qy=-0.5, qz=0.5, bx=0.0, by=0.0, bz=0.0)
+    ent = lambda prefix, i, m: (1, f"{prefix}{i}{m}")  # noqa: E731
+    lines = joseph(nz, [[ent("k", i, m) for m in range(nz)] for i in range(7)],
+                   [[ent("c", i, m) for m in range(nz)] for i in range(7)],
+                   [[ent("s", i, m) for m in range(nz)] for i in range(nz)])
+    exec("import math\n" + "\n".join(line[4:] for line in lines), names)
+    I_KH = np.eye(7) - K @ H
+    want = I_KH @ P @ I_KH.T + r * K @ K.T
+    got = np.array([[names[f"p{min(i, j)}{max(i, j)}"] for j in range(7)] for i in range(7)])
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    assert not np.allclose(P - K @ C.T, want, rtol=1e-6, atol=1e-6)
+
+
 def test_initial_state_layout():
     x, P = unpack(steps.initial_state(0.5, 0.5, -0.5, 0.5, 0.0025, 1e-6))
     np.testing.assert_array_equal(x, [0.5, 0.5, -0.5, 0.5, 0.0, 0.0, 0.0])

@@ -18,8 +18,9 @@ State ``x = (q_w, q_x, q_y, q_z, b_x, b_y, b_z)``: attitude sensor -> ENU and gy
   with ``g = ½ e_z ⊗ q`` (tilt-decoupled: the heading of a dipped field also depends on
   tilt, and the full gradient would let magnetic disturbances tilt the estimate).
 - each update is filterpy's: ``S = H P Hᵀ + R``, ``K = P Hᵀ S⁻¹``, ``x ← x + K (z − h)``,
-  ``P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ`` (Joseph form); then ``q`` is renormalised
-  (``P`` is left as it is).
+  ``P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ`` (Joseph form; the twin multiplies it out as
+  ``P − K Cᵀ + (K S − C) Kᵀ`` with ``C = P Hᵀ``, the same value for any gain ``K``); then ``q``
+  is renormalised (``P`` is left as it is).
 
 ``P₀ = diag(σ_q0² I₄, σ_b0² I₃)`` with ``σ_q0 = 0.05`` and ``σ_b0 = bias_sigma0``; ``q`` from
 the first sample (or ``q0``), ``b = 0``. ``backend="numba"`` (default) runs the twin, whose
