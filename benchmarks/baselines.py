@@ -488,6 +488,25 @@ def modela_before(est):
     return type(est).from_network(before.eval(), dict(est.metadata), **est.get_params())
 
 
+def modelc_before(est):
+    """A Model C estimator like ``est`` (same weights and parameters) whose network runs inference
+    as before: torch's channels-first Conv1d (the training-time modules) instead of
+    :class:`~imubench.estimators.learned.networks.ChannelsLastConv1d`."""
+    import torch
+
+    net = est._net()
+    before = type(net)(**net.config())
+    before.load_state_dict(net.state_dict())
+    for parent in before.modules():
+        for name, child in parent.named_children():
+            if isinstance(child, torch.nn.Conv1d) and type(child) is not torch.nn.Conv1d:
+                plain = torch.nn.Conv1d(child.in_channels, child.out_channels, child.kernel_size,
+                                        padding=child.padding, groups=child.groups)
+                plain.load_state_dict(child.state_dict())
+                setattr(parent, name, plain)
+    return type(est).from_network(before.eval(), dict(est.metadata), **est.get_params())
+
+
 @numba.njit(cache=True, fastmath=False, error_model="numpy")
 def madgwick_grid_kernel_v1(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
     """:func:`madgwick_kernel` for many settings in lock-step: the same convention, except

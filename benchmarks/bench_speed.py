@@ -24,6 +24,7 @@ from .baselines import (
     madgwick_grid_kernel_v1,
     mahony_grid_kernel_v1,
     modela_before,
+    modelc_before,
 )
 from .common import compare, data_root, describe, user_env
 
@@ -251,9 +252,15 @@ def window_batch(trials, repeats: int, quick: bool) -> list[dict]:
     return rows
 
 
-def modela_inference(trials, repeats: int, quick: bool) -> list[dict]:
-    """Model A's estimate() before (benchmarks/baselines.py: grouped convolution, torch's Mish) and now,
-    in alternation in one process: wall and CPU time (a loaded machine's wall time includes waiting)."""
+def window_inference(trials, repeats: int, quick: bool) -> list[dict]:
+    """Models A and C: estimate() before (benchmarks/baselines.py; A: grouped convolution and torch's
+    Mish, C: channels-first convolutions) and now, in alternation in one process: wall and CPU time
+    (a loaded machine's wall time includes waiting)."""
+    return [row for name, before in (("modela", modela_before), ("modelc", modelc_before))
+            for row in _inference_before_now(trials, repeats, quick, name, before)]
+
+
+def _inference_before_now(trials, repeats: int, quick: bool, name: str, make_before) -> list[dict]:
     import resource
     import time
 
@@ -266,8 +273,8 @@ def modela_inference(trials, repeats: int, quick: bool) -> list[dict]:
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        now = get_estimator("modela", device="cpu")
-        cands = {"before": modela_before(now), "now": now}
+        now = get_estimator(name, device="cpu")
+        cands = {"before": make_before(now), "now": now}
         wall: dict[str, list[float]] = {k: [] for k in cands}
         cpu: dict[str, list[float]] = {k: [] for k in cands}
         faults: dict[str, list[int]] = {k: [] for k in cands}
@@ -284,7 +291,7 @@ def modela_inference(trials, repeats: int, quick: bool) -> list[dict]:
         torch.set_num_threads(threads)
     med = {k: (float(np.median(wall[k])), float(np.median(cpu[k]))) for k in cands}
     rounds = sorted(b / a for a, b in zip(wall["now"], wall["before"], strict=True))
-    return [{"estimator": "modela", "samples": n, "batch": now.batch_size, "runs": len(wall["now"]),
+    return [{"estimator": name, "samples": n, "batch": now.batch_size, "runs": len(wall["now"]),
              "before samples/s (wall)": n / med["before"][0], "now samples/s (wall)": n / med["now"][0],
              "speed-up (wall)": med["before"][0] / med["now"][0],
              "speed-up (CPU)": med["before"][1] / med["now"][1],
@@ -455,7 +462,8 @@ def run(quick: bool = False) -> dict:
         "one thread": ekf(trials, repeats),
         "Models A/B/C: windows per forward pass, the whole of BROAD trial 09 (stride 2, one torch thread)":
             window_batch(trials, repeats, quick),
-        "Model A: inference before and now (stride 2, one torch thread)": modela_inference(trials, repeats, quick),
+        "Models A and C: inference before and now (stride 2, one torch thread)": window_inference(trials, repeats,
+                                                                                                  quick),
     }
     wide = [] if quick else wide_vectors()
     if not quick:
@@ -526,6 +534,14 @@ def run(quick: bool = False) -> dict:
         "Mish in three passes (exp, log1p, tanh), as Model A uses, gives 95% of the activations bit-equal and "
         "the rest within 2 ulp, but moves Model C's quaternions by up to 6.9e-6 (synthetic trial near 90 deg of "
         "pitch), beyond the 1e-6 bound: not taken.",
+        "Model C: its five convolutions run channels-last without gradient (imubench.estimators.learned.networks."
+        "ChannelsLastConv1d: a 2-D convolution over (B, C, 1, N) in channels-last memory, for which oneDNN has "
+        "faster kernels at these channel counts: 6.9x for the 3-channel first layers, 2.1-2.6x for the others, "
+        "measured alone); training keeps torch's Conv1d (bit-identical weights). The sums run in another order: "
+        "max |Δq| 4e-7 on BROAD trial 09 and 2.9e-8 on the excerpt here; over all 37 local BROAD and synthetic "
+        "trials 41 samples exceed 1e-6 (at most 2.7e-6, all at 86-89.4 deg of pitch, where the yaw-free head "
+        "amplifies rounding). There the previous path is itself 0.9-4.8e-6 from a float64 evaluation of the same "
+        "network and the new one 1.2-5.8e-6 (2026-12-23): float32 rounding, not another model.",
         "all ratios: medians of runs in alternation in one process; '(cpu)' columns are the calling thread's CPU "
         "time (what a one-thread candidate costs whoever else holds the core), '(wall)' columns wall time. "
         f"Machine state: load average {load_before} (1, 5, 15 min) before and {_load()} after this benchmark "

@@ -94,3 +94,25 @@ def test_model_a_baseline_is_the_training_time_network():
     assert torch.equal(before._net()(acc, gyr, fs), now._net()(acc, gyr, fs))     # with gradient: the same ops
     tr = imubench.load_dataset("synthetic", trials="slow_rotation_100hz")[0]
     assert np.max(np.abs(before.estimate(tr) - now.estimate(tr))) <= 1e-6
+
+
+def test_model_c_baseline_is_the_training_time_network():
+    """benchmarks.baselines.modelc_before runs Model C with torch's channels-first Conv1d: with
+    gradient the same ops as the network (training is unchanged), and the estimators agree to
+    float32 rounding without gradient (the channels-last convolutions sum in another order)."""
+    pytest.importorskip("torch")
+    import torch
+
+    from benchmarks.baselines import modelc_before
+    from imubench.estimators.learned.networks import ChannelsLastConv1d
+
+    now = imubench.get_estimator("modelc", device="cpu", stride=3)
+    before = modelc_before(now)
+    assert before.get_params() == now.get_params()
+    assert any(isinstance(m, ChannelsLastConv1d) for m in now._net().modules())
+    assert not any(isinstance(m, ChannelsLastConv1d) for m in before._net().modules())
+    g = torch.Generator().manual_seed(0)
+    acc, gyr, fs = torch.randn(4, 100, 3, generator=g), torch.randn(4, 100, 3, generator=g), torch.full((4,), 100.0)
+    assert torch.equal(before._net()(acc, gyr, fs), now._net()(acc, gyr, fs))     # with gradient: the same ops
+    tr = imubench.load_dataset("synthetic", trials="slow_rotation_100hz")[0]
+    assert np.max(np.abs(before.estimate(tr) - now.estimate(tr))) <= 1e-6

@@ -72,11 +72,27 @@ class Mish(nn.Mish):
         return y.mul_(x)
 
 
-def _same_conv(c_in: int, c_out: int, k: int, groups: int = 1) -> nn.Conv1d:
-    """Conv1d with Keras ``padding="same"`` for odd kernels."""
+class ChannelsLastConv1d(nn.Conv1d):
+    """Conv1d that without gradient (inference) runs as a 2-D convolution over (B, C, 1, N) in
+    channels-last memory: oneDNN's kernels for that layout are 2-7x faster on a CPU for these
+    small channel counts, and equal to the channels-first ones within float32 rounding (the
+    sums run in another order). With gradient torch's own Conv1d, so training is unchanged."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if torch.is_grad_enabled() or self.padding_mode != "zeros" or x.ndim != 3:
+            return super().forward(x)
+        w = self.weight.unsqueeze(2).contiguous(memory_format=torch.channels_last)
+        x = x.unsqueeze(2).contiguous(memory_format=torch.channels_last)
+        return nn.functional.conv2d(x, w, self.bias, (1, self.stride[0]), (0, self.padding[0]),
+                                    (1, self.dilation[0]), self.groups).squeeze(2)
+
+
+def _same_conv(c_in: int, c_out: int, k: int, groups: int = 1, channels_last: bool = False) -> nn.Conv1d:
+    """Conv1d with Keras ``padding="same"`` for odd kernels (:class:`ChannelsLastConv1d` at inference
+    with ``channels_last``)."""
     if k % 2 != 1:
         raise ValueError(f"kernel size must be odd for 'same' padding, got {k}")
-    return nn.Conv1d(c_in, c_out, k, padding=k // 2, groups=groups)
+    return (ChannelsLastConv1d if channels_last else nn.Conv1d)(c_in, c_out, k, padding=k // 2, groups=groups)
 
 
 class WindowNet(nn.Module):
@@ -228,7 +244,8 @@ class ModelC(WindowNet):
     Conv1D(filters, kernel, Mish) -> flatten. BiLSTM(lstm) over the 6-channel window -> Mish ->
     flatten. fs -> Dense(dense, Mish). Concatenate -> Dense(dense, Mish) -> Dense(4) -> unit,
     yaw-free quaternion. The code's first BiLSTM ("LSTM1" + noise) feeds nothing and is omitted;
-    the code has no dropout in Model C.
+    the code has no dropout in Model C. Inference (no gradient) runs the convolutions channels-last
+    (:class:`ChannelsLastConv1d`); training runs torch's Conv1d.
     """
 
     arch = "modelc"
@@ -240,12 +257,12 @@ class ModelC(WindowNet):
         mish = nn.Mish
 
         def branch():
-            return nn.Sequential(_same_conv(3, filters, kernel), mish(), _same_conv(filters, filters, kernel), mish(),
-                                 nn.MaxPool1d(pool))
+            return nn.Sequential(_same_conv(3, filters, kernel, channels_last=True), mish(),
+                                 _same_conv(filters, filters, kernel, channels_last=True), mish(), nn.MaxPool1d(pool))
 
         self.acc_cnn = branch()
         self.gyr_cnn = branch()
-        self.fuse = nn.Sequential(_same_conv(2 * filters, filters, kernel), mish())
+        self.fuse = nn.Sequential(_same_conv(2 * filters, filters, kernel, channels_last=True), mish())
         self.bilstm = nn.LSTM(6, lstm, batch_first=True, bidirectional=True)
         self.lstm_act = mish()
         self.fs_dense = nn.Sequential(nn.Linear(1, dense), mish())

@@ -180,3 +180,37 @@ def test_model_a_inference_path_matches_its_training_path(tiny):
         grouped = net.pool_layer(torch.nn.functional.mish(net.axis_conv(torch.cat([acc, gyr], -1).transpose(1, 2))))
         assert axis.shape == grouped.shape and torch.max(torch.abs(axis - grouped)) <= 1e-6
         assert torch.max(torch.abs(inference - train_path.detach())) <= 1e-6
+
+
+@pytest.mark.parametrize("c_in,stride,dilation,groups", [(3, 1, 1, 1), (32, 1, 1, 1), (6, 2, 1, 2), (4, 1, 2, 1)])
+def test_channels_last_conv_equals_conv1d(c_in, stride, dilation, groups):
+    """ChannelsLastConv1d: with gradient torch's Conv1d itself (bit for bit); without gradient the
+    same convolution to float32 rounding, whatever the stride, dilation and groups."""
+    from imubench.estimators.learned.networks import ChannelsLastConv1d
+
+    torch.manual_seed(c_in)
+    conv = ChannelsLastConv1d(c_in, 8, 5, stride=stride, padding=2, dilation=dilation, groups=groups)
+    plain = torch.nn.Conv1d(c_in, 8, 5, stride=stride, padding=2, dilation=dilation, groups=groups)
+    plain.load_state_dict(conv.state_dict())
+    x = torch.randn(7, c_in, 41).transpose(1, 2).contiguous().transpose(1, 2)  # non-contiguous, as in Model C
+    assert torch.equal(conv(x), plain(x))
+    with torch.no_grad():
+        fast, want = conv(x), plain(x)
+    assert fast.shape == want.shape and torch.max(torch.abs(fast - want)) <= 1e-5 * torch.max(torch.abs(want))
+
+
+def test_model_c_inference_path_matches_its_training_path(tiny):
+    """Without gradient Model C runs its convolutions channels-last: the same network to float32
+    rounding; with gradient (training) torch's Conv1d."""
+    from imubench.estimators.learned.checkpoint import load_checkpoint
+    from imubench.estimators.learned.models import shipped_weights
+
+    torch.manual_seed(0)
+    nets = [build_network("modelc", **dict(tiny["modelc"])).eval(), load_checkpoint(shipped_weights("modelc"))[0]]
+    for net in nets:
+        acc, gyr, _ = _window_batch(6, net.window)
+        fs = torch.tensor([50.0, 100.0, 200.0, 285.714, 100.0, 50.0])
+        train_path = net(acc, gyr, fs)
+        with torch.no_grad():
+            inference = net(acc, gyr, fs)
+        assert torch.max(torch.abs(inference - train_path.detach())) <= 1e-6
