@@ -22,6 +22,8 @@ WINDOW_RUNS = {
     "Model C, 2 s, --synthetic 30 (stopped)": "modelc-rate50-syn30.csv",
     "Model C, 2 s, --augment-rotation 180 (stopped)": "modelc-rate50-rot180.csv",
     "Model C, 2 s, --augment-rotation 30": "modelc-rate50-rot30.csv",
+    "Model C, 2 s, --augment-rotation 30, 40 epochs": "modelc-rate50-rot30-e40.csv",
+    "Model A, 2 s, --augment-rotation 30": "modela-rate50-rot30.csv",
 }
 GRU_RUNS = {"GRU, 200-epoch cosine plan": "gru-e200.csv"}
 
