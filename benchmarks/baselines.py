@@ -500,8 +500,8 @@ def modelc_before(est):
     for parent in before.modules():
         for name, child in parent.named_children():
             if isinstance(child, torch.nn.Conv1d) and type(child) is not torch.nn.Conv1d:
-                plain = torch.nn.Conv1d(child.in_channels, child.out_channels, child.kernel_size,
-                                        padding=child.padding, groups=child.groups)
+                plain = torch.nn.Conv1d(child.in_channels, child.out_channels, child.kernel_size, child.stride,
+                                        child.padding, child.dilation, child.groups, child.bias is not None)
                 plain.load_state_dict(child.state_dict())
                 setattr(parent, name, plain)
     return type(est).from_network(before.eval(), dict(est.metadata), **est.get_params())

@@ -99,7 +99,7 @@ def pack(names: list[str]) -> list[str]:
 def joseph(nz: int, K: list[list[Entry]], C: list[list[Entry]], S: list[list[Entry]]) -> list[str]:
     """The end of an update with ``nz`` rows (filterpy's equations, Joseph form): ``x += K y``,
     then ``P = (I − K H) P (I − K H)ᵀ + K R Kᵀ`` as ``P = T + V Kᵀ`` with ``T = P − K Cᵀ`` and
-    ``V = K S − C`` (``C = P Hᵀ``, ``S = H C + R``, both symmetric forms of the same products).
+    ``V = K S − C`` (``C = P Hᵀ`` and ``S = H C + R``, as the update computed them).
     Multiplied out, that is ``P − K Cᵀ − C Kᵀ + K S Kᵀ``: the Joseph form for whatever gain ``K``
     was computed, not only the optimal one (for which ``V = 0`` and it reduces to the short
     form ``P − K Cᵀ``); an error δK of the gain changes ``P`` by ``δK S δKᵀ`` only. ``q`` is
@@ -251,7 +251,8 @@ script and run it, never this file.
 The state is one tuple of 35 floats: ``(q_w, q_x, q_y, q_z, b_x, b_y, b_z)`` (attitude sensor -> ENU,
 gyroscope bias rad/s) and the upper triangle of the symmetric 7 × 7 covariance row by row
 (``p00, p01, …, p06, p11, …, p66``). The equations are those of ``ekf.py``'s docstring; the
-products skip the known zero and identity blocks of ``F`` and ``I − K H``.
+products skip the known zero and identity blocks of ``F`` and ``H``; the updates' covariance
+step is the Joseph form multiplied out, ``P − K Cᵀ + (K S − C) Kᵀ`` with ``C = P Hᵀ``.
 """
 from __future__ import annotations
 

@@ -4,7 +4,8 @@ script and run it, never this file.
 The state is one tuple of 35 floats: ``(q_w, q_x, q_y, q_z, b_x, b_y, b_z)`` (attitude sensor -> ENU,
 gyroscope bias rad/s) and the upper triangle of the symmetric 7 × 7 covariance row by row
 (``p00, p01, …, p06, p11, …, p66``). The equations are those of ``ekf.py``'s docstring; the
-products skip the known zero and identity blocks of ``F`` and ``I − K H``.
+products skip the known zero and identity blocks of ``F`` and ``H``; the updates' covariance
+step is the Joseph form multiplied out, ``P − K Cᵀ + (K S − C) Kᵀ`` with ``C = P Hᵀ``.
 """
 from __future__ import annotations
 
