@@ -79,8 +79,8 @@ def _net_options(values) -> dict:
 @click.option("--synthetic", type=int, default=0, show_default=True,
               help="Add this many randomised synthetic training trials.")
 @click.option("--augment-rotation", type=float, default=0.0, show_default=True, metavar="DEG",
-              help="Models A/B/C: show each training window as a virtual sensor turned by a random rotation (axis "
-                   "uniform, angle uniform in [0, DEG]) would record it; 0: off.")
+              help="Show each training window (A/B/C) or sequence (GRU) as a virtual sensor turned by a random "
+                   "rotation (axis uniform, angle uniform in [0, DEG]) would record it; 0: off.")
 @click.option("--net", "net", multiple=True, metavar="KEY=VALUE", help="Network width, repeatable: --net lstm=16.")
 @click.option("--malloc-tuning/--no-malloc-tuning", default=True, show_default=True,
               help="Keep freed memory in the process (glibc mallopt): fewer page faults, same numbers.")

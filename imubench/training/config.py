@@ -48,7 +48,7 @@ class TrainConfig:
     burn_in: bool = False                # grucf: start each sequence from the state the current weights reach before it
     sequences_per_epoch: int = 0         # GRU: 0 -> (training samples) // seq_len
     synthetic: int = 0                   # extra randomised synthetic training trials
-    augment_rotation: float = 0.0        # A/B/C: each window's sensor frame turned randomly by up to this (deg)
+    augment_rotation: float = 0.0        # window's (A/B/C) / sequence's (GRU) sensor turned randomly by <= this (deg)
     net: dict[str, Any] = field(default_factory=dict)   # network constructor overrides (widths)
     resume: bool = False
     progress: bool = True
@@ -69,8 +69,8 @@ class TrainConfig:
             raise ValueError("epochs must be >= 1")
         if not 0.0 <= self.augment_rotation <= 180.0:
             raise ValueError(f"augment_rotation must be in [0, 180] degrees, got {self.augment_rotation}")
-        if self.augment_rotation and self.is_sequence:
-            raise ValueError("augment_rotation is for window models (Models A/B/C)")
+        if self.augment_rotation and self.burn_in:
+            raise ValueError("augment_rotation excludes burn_in (the burn-in state is that of the unturned sensor)")
         if self.burn_in and (self.spec.advance is None or self.init_from_reference):
             raise ValueError("burn_in is for grucf (a model declared with `advance`), and excludes init_from_reference")
 

@@ -6,7 +6,8 @@
   (:func:`rotate_sensor_frame`), so the training attitudes are not only those of the recordings.
 - :class:`SequenceTask` (GRU, gated CF): random sequence starts per epoch; the loss is over every
   valid sample, backpropagated in ``tbptt`` chunks; optional start states (``burn_in``,
-  ``init_from_reference``).
+  ``init_from_reference``). ``augment_rotation`` turns each sequence's sensor frame by one random
+  rotation (constant over the sequence, as a sensor mounted differently would be).
 
 Both draw only from the ``numpy.random.Generator`` they are given, so the loop's seeding alone
 fixes the batch order.
@@ -95,6 +96,8 @@ class SequenceTask:
         for i in range(0, len(starts), bs):
             acc, gyr, dt, q, valid = self.data.sequence_batch(starts[i:i + bs], self.cfg.seq_len)
             valid[:, : self.cfg.warmup] = False
+            if self.cfg.augment_rotation > 0:
+                acc, gyr, q = turn_sensor(acc, gyr, q, random_rotations(rng, len(acc), self.cfg.augment_rotation))
             state = None if states is None else tuple(torch.from_numpy(x[i:i + bs]) for x in states)
             yield acc, gyr, dt, q, valid, state
 
@@ -165,17 +168,26 @@ def random_rotations(rng: np.random.Generator, n: int, max_deg: float) -> np.nda
     return Q.from_axis_angle(axes, angles)
 
 
+def turn_sensor(acc: torch.Tensor, gyr: torch.Tensor, q: torch.Tensor,
+                r: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Readings and yaw-free attitudes as a virtual sensor would record them whose frame s' is turned
+    by ``r`` (one quaternion s' -> s per window or sequence, the leading axis) against the real one,
+    at the same place: readings ``r* ⊗ v ⊗ r``, attitude ``q ⊗ r`` with its ZYX yaw removed (removing
+    yaw before or after ``⊗ r`` gives the same; a missing reference, a zero row, stays zero).
+    ``acc``, ``gyr``: (B, ..., 3); ``q``: (B, 4) or (B, T, 4). Computed in float64, returned in float32."""
+    rs = r.reshape((len(r),) + (1,) * (acc.dim() - 2) + (4,))
+    acc2 = Q.rotate(Q.conj(rs), acc.double().numpy())
+    gyr2 = Q.rotate(Q.conj(rs), gyr.double().numpy())
+    q2 = Q.remove_heading(Q.mul(q.double().numpy(), r.reshape((len(r),) + (1,) * (q.dim() - 2) + (4,))))
+    return (torch.from_numpy(acc2).float(), torch.from_numpy(gyr2).float(), torch.from_numpy(q2).float())
+
+
 def rotate_sensor_frame(batch: tuple[torch.Tensor, ...], r: np.ndarray) -> tuple[torch.Tensor, ...]:
-    """The windows ``(acc, gyr, fs, q)`` as a virtual sensor would record them whose frame s' is
-    turned by ``r`` (one quaternion s' -> s per window) against the real one, at the same place:
-    readings ``r* ⊗ v ⊗ r``, attitude ``q ⊗ r`` with its ZYX yaw removed (the targets are yaw-free;
-    removing yaw before or after ``⊗ r`` gives the same). Computed in float64, returned in float32."""
+    """The windows ``(acc, gyr, fs, q)`` of a batch seen by sensors turned by ``r``
+    (:func:`turn_sensor`, one rotation per window)."""
     acc, gyr, fs, q = batch
-    rc = Q.conj(r)[:, None, :]
-    acc2 = Q.rotate(rc, acc.double().numpy())
-    gyr2 = Q.rotate(rc, gyr.double().numpy())
-    q2 = Q.remove_heading(Q.mul(q.double().numpy(), r))
-    return (torch.from_numpy(acc2).float(), torch.from_numpy(gyr2).float(), fs, torch.from_numpy(q2).float())
+    acc2, gyr2, q2 = turn_sensor(acc, gyr, q, r)
+    return acc2, gyr2, fs, q2
 
 
 def check_finite(loss: torch.Tensor) -> None:

@@ -318,7 +318,37 @@ def test_rotation_augmentation_trains_reproducibly_and_is_part_of_the_fingerprin
     p = train(plain)
     assert [h["train_loss"] for h in a["history"]] != [h["train_loss"] for h in p["history"]]
     assert read_checkpoint(a["best"])["metadata"]["training"]["augment_rotation"] == 90.0
-    with pytest.raises(ValueError, match="window models"):
-        TrainConfig(model="gru", datasets=["synthetic"], out=str(tmp_path / "g"), augment_rotation=10.0)
+    with pytest.raises(ValueError, match="burn_in"):
+        _cfg(tmp_path, "g", model="grucf", augment_rotation=10.0, burn_in=True)
     with pytest.raises(ValueError, match=r"\[0, 180\]"):
         _cfg(tmp_path, "bad", augment_rotation=200.0)
+
+
+def test_sequence_augmentation_turns_each_sequence_by_one_rotation(tmp_path):
+    """GRU sequences: one rotation per sequence, the same at every sample, so the earth-frame
+    vertical of every reading is kept; missing references (zero rows) stay zero; the rotation is
+    drawn from the epoch's generator, so augmented GRU runs repeat and differ from plain ones."""
+    from imubench.core import quat as Q
+    from imubench.training.tasks import random_rotations, turn_sensor
+
+    rng = np.random.default_rng(3)
+    q = Q.remove_heading(Q.normalize(rng.normal(size=(4, 30, 4))))
+    q[1, 5:9] = 0.0
+    acc, gyr = rng.normal(size=(4, 30, 3)) + [0, 0, 9.81], rng.normal(size=(4, 30, 3))
+    r = random_rotations(rng, 4, 180.0)
+    acc2, gyr2, q2 = (x.double().numpy() for x in turn_sensor(*(torch.from_numpy(x) for x in (acc, gyr, q)), r))
+    ok = np.linalg.norm(q, axis=-1) > 0.5
+    for v, v2 in ((acc, acc2), (gyr, gyr2)):
+        assert np.allclose(Q.rotate(q, v)[..., 2][ok], Q.rotate(q2, v2)[..., 2][ok], atol=1e-4)
+    assert np.array_equal(q2[~ok], np.zeros((4, 4)))
+    for b in range(4):                                   # one rotation for the whole sequence
+        turned = Q.rotate(Q.conj(r[b]), acc[b])
+        assert np.allclose(acc2[b], turned, atol=1e-4)
+
+    kw = dict(model="gru", net=dict(hidden=6, layers=1), epochs=2, seq_len=50, sequences_per_epoch=8,
+              batch_size=4, loss="incl")
+    a = train(_cfg(tmp_path, "ga", augment_rotation=90.0, **kw))
+    b = train(_cfg(tmp_path, "gb", augment_rotation=90.0, **kw))
+    p = train(_cfg(tmp_path, "gp", **kw))
+    assert [h["train_loss"] for h in a["history"]] == [h["train_loss"] for h in b["history"]]
+    assert [h["train_loss"] for h in a["history"]] != [h["train_loss"] for h in p["history"]]
