@@ -94,7 +94,9 @@ def _process(groups: list[list[Job]], context: dict, jobs: int | None = None, **
             except BaseException:
                 _stop_pool(pool)
                 raise
-            pool.shutdown(wait=True)
+            # every result is in: the workers exit (interpreter teardown, ~0.25 s) while the caller
+            # writes its tables, instead of before
+            pool.shutdown(wait=False)
         pending, attempt = broken, attempt + 1
 
 
