@@ -62,3 +62,21 @@ def test_descriptions_are_whole_first_paragraphs():
         if m.name.startswith("bench_"):
             text = describe(importlib.import_module(f"benchmarks.{m.name}").__doc__)
             assert text.endswith((".", ")", ":")), f"{m.name}: {text[-40:]!r}"
+
+
+def test_estimators_page_speed_table_is_the_latest_bench(tmp_path):
+    """docs/estimators.md's speed table is the one `make bench` renders from benchmarks/results.json
+    (it was hand-copied once and aged by a machine): a bench that changes the numbers and a page
+    that was not regenerated fail here. update_block rewrites only the text between its markers."""
+    from benchmarks.__main__ import ESTIMATORS_PAGE, SPEED_BLOCK, filters_speed_block, update_block
+
+    results = json.loads((REPO / "benchmarks" / "results.json").read_text())
+    body = filters_speed_block(results)
+    page = ESTIMATORS_PAGE.read_text()
+    assert f"{SPEED_BLOCK[0]}\n{body}\n{SPEED_BLOCK[1]}" in page, "run `make bench` (or python -m benchmarks)"
+    by = {r["filter"]: r for r in next(iter(results["benchmarks"]["filters"]["tables"].values()))}
+    assert f"| {by['ekf']['imubench M/s']:.1f} / {by['ekf9d']['imubench M/s']:.1f} |" in body
+    copy = tmp_path / "page.md"
+    copy.write_text(f"before\n{SPEED_BLOCK[0]}\nold\n{SPEED_BLOCK[1]}\nafter\n")
+    update_block(copy, SPEED_BLOCK, "new\ntable")
+    assert copy.read_text() == f"before\n{SPEED_BLOCK[0]}\nnew\ntable\n{SPEED_BLOCK[1]}\nafter\n"
