@@ -538,10 +538,12 @@ def run(quick: bool = False) -> dict:
         "ChannelsLastConv1d: a 2-D convolution over (B, C, 1, N) in channels-last memory, for which oneDNN has "
         "faster kernels at these channel counts: 6.9x for the 3-channel first layers, 2.1-2.6x for the others, "
         "measured alone); training keeps torch's Conv1d (bit-identical weights). The sums run in another order: "
-        "max |Δq| 4e-7 on BROAD trial 09 and 2.9e-8 on the excerpt here; over all 37 local BROAD and synthetic "
-        "trials 41 samples exceed 1e-6 (at most 2.7e-6, all at 86-89.4 deg of pitch, where the yaw-free head "
-        "amplifies rounding). There the previous path is itself 0.9-4.8e-6 from a float64 evaluation of the same "
-        "network and the new one 1.2-5.8e-6 (2026-12-23): float32 rounding, not another model.",
+        "max |Δq| 4e-7 on BROAD trial 09 (both the 2 s-window and the 1 s-window weights); over all 37 local "
+        "BROAD and synthetic trials 41 samples exceed 1e-6 with the 2 s-window weights (at most 2.7e-6, all at "
+        "86-89.4 deg of pitch, where the yaw-free head amplifies rounding) and 48 with the 1 s-window weights "
+        "shipped since 2026-12-23 (at most 3.2e-6, at 81.6-89.7 deg). There the previous path is itself "
+        "0.9-4.8e-6 from a float64 evaluation of the same network and the new one 1.2-5.8e-6 (2 s weights, "
+        "2026-12-23): float32 rounding, not another model.",
         "all ratios: medians of runs in alternation in one process; '(cpu)' columns are the calling thread's CPU "
         "time (what a one-thread candidate costs whoever else holds the core), '(wall)' columns wall time. "
         f"Machine state: load average {load_before} (1, 5, 15 min) before and {_load()} after this benchmark "

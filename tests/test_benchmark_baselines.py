@@ -99,7 +99,9 @@ def test_model_a_baseline_is_the_training_time_network():
 def test_model_c_baseline_is_the_training_time_network():
     """benchmarks.baselines.modelc_before runs Model C with torch's channels-first Conv1d: with
     gradient the same ops as the network (training is unchanged), and the estimators agree to
-    float32 rounding without gradient (the channels-last convolutions sum in another order)."""
+    float32 rounding without gradient (the channels-last convolutions sum in another order):
+    within 1e-6 below 85° of pitch, within 1e-5 above, where the yaw-free head amplifies rounding
+    (docs/performance.md; the 1 s-window weights of 2026-12-23 reach 1.7e-6 at 87° here)."""
     pytest.importorskip("torch")
     import torch
 
@@ -115,4 +117,9 @@ def test_model_c_baseline_is_the_training_time_network():
     acc, gyr, fs = torch.randn(4, 100, 3, generator=g), torch.randn(4, 100, 3, generator=g), torch.full((4,), 100.0)
     assert torch.equal(before._net()(acc, gyr, fs), now._net()(acc, gyr, fs))     # with gradient: the same ops
     tr = imubench.load_dataset("synthetic", trials="slow_rotation_100hz")[0]
-    assert np.max(np.abs(before.estimate(tr) - now.estimate(tr))) <= 1e-6
+    q_before, q_now = before.estimate(tr), now.estimate(tr)
+    diff = np.max(np.abs(q_before - q_now), axis=1)
+    w, x, y, z = q_now.T
+    steep = np.abs(np.degrees(np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0)))) >= 85.0
+    assert steep.any() and (~steep).sum() > 0.9 * len(diff)
+    assert diff[~steep].max() <= 1e-6 and diff.max() <= 1e-5

@@ -17,7 +17,9 @@ WINDOW_RUNS = {
     "Model A, 2 s windows (input 50 Hz)": "modela-rate50.csv",
     "Model B, 2 s windows (input 50 Hz)": "modelb-rate50.csv",
     "Model C, 2 s windows (input 50 Hz)": "modelc-rate50.csv",
-    "Model C, 1 s windows (input 100 Hz)": "modelc-rate100.csv",
+    "Model C, 1 s windows (input 100 Hz), 80-epoch plan (stopped)": "modelc-rate100.csv",
+    "Model C, 1 s windows, 24 epochs (shipped)": "modelc-rate100-e24.csv",
+    "Model C, 4 s windows (input 25 Hz, stopped)": "modelc-rate25.csv",
     "Model C, native rate (0.35 s at 286 Hz)": "modelc-long.csv",
     "Model C, 2 s, --synthetic 30 (stopped)": "modelc-rate50-syn30.csv",
     "Model C, 2 s, --augment-rotation 180 (stopped)": "modelc-rate50-rot180.csv",
@@ -25,7 +27,9 @@ WINDOW_RUNS = {
     "Model C, 2 s, --augment-rotation 30, 40 epochs": "modelc-rate50-rot30-e40.csv",
     "Model A, 2 s, --augment-rotation 30": "modela-rate50-rot30.csv",
 }
-GRU_RUNS = {"GRU, 200-epoch cosine plan": "gru-e200.csv"}
+GRU_RUNS = {"GRU, 200-epoch cosine plan": "gru-e200.csv",
+            "GRU, the same with --augment-rotation 30 (shipped)": "gru-rot30.csv",
+            "GRU, --augment-rotation 180 (stopped)": "gru-rot180.csv"}
 
 
 def _existing(runs: dict[str, str]) -> dict[str, Path]:

@@ -139,18 +139,18 @@ class WindowEstimator(_LearnedBase):
     """A window network run over every sample: batched windows, strided, slerped in between (the base
     of Models A/B/C and of any window model a :class:`~.declarations.LearnedModel` declares: set ``arch``)."""
 
-    #: the shipped weights (reduced widths, under 1 CPU-hour of training each; docs/learned.md) are far
-    #: from the paper's accuracy: they fail the at-rest checks (Model A by 0.2 deg, C by 3 deg)
+    #: the shipped weights (reduced widths, about 1 CPU-hour of training each; docs/learned.md) are far
+    #: from the paper's accuracy: they fail the at-rest checks (Model A by 0.2 deg, B by 0.7, C by 0.4)
     expected_failed_checks: ClassVar[dict[str, str]] = {
-        "check_static_tilt": "shipped window network (reduced width, < 1 CPU-hour of training) leaves 0.7-3.5 deg "
-                             "of inclination error at rest (docs/learned.md)",
-        "check_zero_gyro": "shipped window network (reduced width, < 1 CPU-hour of training) leaves 0.7-3.5 deg "
-                           "of inclination error at rest (docs/learned.md)",
+        "check_static_tilt": "shipped window network (reduced width, about 1 CPU-hour of training) leaves 0.7-1.2 "
+                             "deg of inclination error at rest (docs/learned.md)",
+        "check_zero_gyro": "shipped window network (reduced width, about 1 CPU-hour of training) leaves 0.7-1.2 "
+                           "deg of inclination error at rest (docs/learned.md)",
         "check_rotation_tracked": YAW_FREE_REASON,
     }
 
     #: look-ahead of a native-rate 100-sample window (50 ahead) at the default stride 2 (+1); get_tags() has the
-    #: loaded network's (the shipped ones, fed at 50 Hz: 1.24 s)
+    #: loaded network's (the shipped ones, fed at 50 Hz: 1.24 s; Model C at 100 Hz: 0.62 s)
     tags = EstimatorTags(family="learned", causal=False, lookahead_samples=51, trainable=True, estimates_heading=False)
     param_help = {
         "weights": "checkpoint file, or 'shipped' for the package's weights",
@@ -230,9 +230,9 @@ class GRUEstimator(_LearnedBase):
     """RIANN-style GRU trained by imubench: causal, stateful, inputs acc, gyr and dt per sample."""
 
     expected_failed_checks: ClassVar[dict[str, str]] = {
-        "check_static_tilt": "shipped GRU (53 min CPU training, 286 and 100 Hz data only) leaves 2.9 deg at rest "
-                             "at 50 Hz (1.0 deg at 286 Hz)",
-        "check_zero_gyro": "shipped GRU (53 min CPU training) leaves 2.0 deg at rest with an exact-zero gyroscope",
+        "check_static_tilt": "shipped GRU (70 min CPU training, 286 and 100 Hz data only) leaves 2.2 deg at rest "
+                             "at 50 Hz (1.2 deg at 286 Hz)",
+        "check_zero_gyro": "shipped GRU (70 min CPU training) leaves 1.0 deg at rest with an exact-zero gyroscope",
         "check_rotation_tracked": YAW_FREE_REASON,
     }
 

@@ -55,10 +55,12 @@ def test_shipped_estimators_never_saw_a_broad_test_trial(number, shared_data):
         assert not est.saw_trial(f"broad/{names[0]}"), f"{arch} was trained or validated on broad/{names[0]}"
 
 
-@pytest.mark.parametrize("arch", ["modela", "modelb", "modelc"])
-def test_shipped_window_models_see_2_s_windows_and_declare_their_look_ahead(arch):
-    """docs/learned.md: the shipped window models are fed at 50 Hz (100-sample windows = 2 s) and look
-    1.24 s ahead at the default stride 2, i.e. 355 samples of a 285.714 Hz BROAD trial."""
+@pytest.mark.parametrize(("arch", "rate", "ahead_s", "ahead_broad"),
+                         [("modela", 50.0, 1.24, 355), ("modelb", 50.0, 1.24, 355), ("modelc", 100.0, 0.62, 178)])
+def test_shipped_window_models_see_fixed_rate_windows_and_declare_their_look_ahead(arch, rate, ahead_s, ahead_broad):
+    """docs/learned.md: the shipped Models A and B are fed at 50 Hz (100-sample windows = 2 s), Model C
+    at 100 Hz (1 s); at the default stride 2 they look 51 + 1 input samples and the resampling
+    filter's 10 ahead: 1.24 s (355 samples of a 285.714 Hz BROAD trial) and 0.62 s (178)."""
     est = get_estimator(arch, device="cpu")
-    assert est.metadata["config"]["input_rate"] == 50.0 and est.metadata["config"]["window"] == 100
-    assert est.tags.lookahead_seconds == pytest.approx(1.24) and est.tags.lookahead_for(285.714) == 355
+    assert est.metadata["config"]["input_rate"] == rate and est.metadata["config"]["window"] == 100
+    assert est.tags.lookahead_seconds == pytest.approx(ahead_s) and est.tags.lookahead_for(285.714) == ahead_broad
