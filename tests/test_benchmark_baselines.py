@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import imubench
+from imubench.core import quat as Q
 from imubench.estimators.classical._common import initial_attitude, sample_periods
 
 
@@ -119,7 +120,7 @@ def test_model_c_baseline_is_the_training_time_network():
     tr = imubench.load_dataset("synthetic", trials="slow_rotation_100hz")[0]
     q_before, q_now = before.estimate(tr), now.estimate(tr)
     diff = np.max(np.abs(q_before - q_now), axis=1)
-    w, x, y, z = q_now.T
-    steep = np.abs(np.degrees(np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0)))) >= 85.0
+    pitch = np.degrees(np.arcsin(np.clip(-Q.to_matrix(q_now)[:, 2, 0], -1.0, 1.0)))   # ZYX pitch
+    steep = np.abs(pitch) >= 85.0
     assert steep.any() and (~steep).sum() > 0.9 * len(diff)
     assert diff[~steep].max() <= 1e-6 and diff.max() <= 1e-5

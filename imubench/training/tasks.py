@@ -175,10 +175,12 @@ def turn_sensor(acc: torch.Tensor, gyr: torch.Tensor, q: torch.Tensor,
     at the same place: readings ``r* ⊗ v ⊗ r``, attitude ``q ⊗ r`` with its ZYX yaw removed (removing
     yaw before or after ``⊗ r`` gives the same; a missing reference, a zero row, stays zero).
     ``acc``, ``gyr``: (B, ..., 3); ``q``: (B, 4) or (B, T, 4). Computed in float64, returned in float32."""
-    rs = r.reshape((len(r),) + (1,) * (acc.dim() - 2) + (4,))
-    acc2 = Q.rotate(Q.conj(rs), acc.double().numpy())
-    gyr2 = Q.rotate(Q.conj(rs), gyr.double().numpy())
-    q2 = Q.remove_heading(Q.mul(q.double().numpy(), r.reshape((len(r),) + (1,) * (q.dim() - 2) + (4,))))
+    def per_row(x: np.ndarray, ndim: int) -> np.ndarray:   # one quaternion per leading row, broadcast over the rest
+        return x.reshape((len(x),) + (1,) * (ndim - 2) + (4,))
+
+    rc = per_row(Q.conj(r), acc.dim())
+    acc2, gyr2 = Q.rotate(rc, acc.double().numpy()), Q.rotate(rc, gyr.double().numpy())
+    q2 = Q.remove_heading(Q.mul(q.double().numpy(), per_row(r, q.dim())))
     return (torch.from_numpy(acc2).float(), torch.from_numpy(gyr2).float(), torch.from_numpy(q2).float())
 
 
