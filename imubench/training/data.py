@@ -15,9 +15,17 @@ import torch
 from ..core import quat as Q
 from ..core.trial import Trial
 from ..datasets.synthetic import SensorModel, TrialSpec, generate_trial
-from ..estimators.learned.windows import resample_signal, resampled_positions, window_split
+from ..estimators.learned.windows import (
+    derotate_windows,
+    frame_at,
+    gyro_frame,
+    resample_signal,
+    resampled_positions,
+    window_split,
+)
 
-__all__ = ["TrainingSet", "split_by_trial", "random_synthetic_trials", "random_spec", "resample_trial"]
+__all__ = ["TrainingSet", "split_by_trial", "random_synthetic_trials", "random_spec", "resample_trial",
+           "window_training_trial"]
 
 
 def split_by_trial(trials: list[Trial], val_fraction: float, seed: int) -> tuple[list[Trial], list[Trial]]:
@@ -54,6 +62,24 @@ def resample_trial(trial: Trial, fs_new: float) -> Trial:
     q = Q.slerp(trial.quat_ref[j], trial.quat_ref[np.minimum(j + 1, trial.n - 1)], u)
     nearest = np.clip(np.rint((t - trial.t[0]) * trial.fs).astype(np.int64), 0, trial.n - 1)
     return trial.replace(t=t, fs=fs_out, acc=acc, gyr=gyr, mag=None, quat_ref=q, eval_mask=trial.eval_mask[nearest])
+
+
+def window_training_trial(trial: Trial, input_rate: float, derotate: bool) -> tuple[Trial, np.ndarray | None]:
+    """``trial`` as a window network with these settings sees it, and its gyroscope frame: with
+    ``derotate`` the accelerometer becomes ``acc_g`` (:func:`~imubench.estimators.learned.windows.gyro_frame`,
+    at the trial's own rate) and the frame is ``q_g`` per sample (else None); then, with
+    ``input_rate`` > 0, :func:`resample_trial` (the frame slerped onto the new clock). The same
+    preparation as the estimator's (:func:`~imubench.estimators.learned.windows.network_signals`)."""
+    frame = None
+    if derotate:
+        acc_g, frame = gyro_frame(trial.acc, trial.gyr, trial.sensors().dt)
+        trial = trial.replace(acc=acc_g)
+    if input_rate > 0 and abs(trial.fs - input_rate) > 1e-9 * input_rate:
+        fs = trial.fs
+        trial = resample_trial(trial, input_rate)
+        if frame is not None:
+            frame = frame_at(frame, fs, trial.t - trial.t[0])
+    return trial, frame
 
 
 def random_spec(rng: np.random.Generator, name: str) -> TrialSpec:
@@ -95,14 +121,19 @@ class _Packed:
     start: np.ndarray    # (Ntot,) int64, first global index of the sample's trial
     end: np.ndarray      # (Ntot,) int64, one past its last
     offsets: np.ndarray  # (n_trials + 1,)
+    frame: np.ndarray | None = None  # (Ntot, 4) float64 gyroscope frame q_g (derotating networks), else None
 
 
 class TrainingSet:
-    """All training trials packed into flat arrays; draws window batches or sequence batches."""
+    """All training trials packed into flat arrays; draws window batches or sequence batches.
+    ``frames`` (one (n, 4) array per trial, :func:`window_training_trial`): the trials' accelerometer
+    is ``acc_g`` and every window batch is turned into its target samples' frames."""
 
-    def __init__(self, trials: list[Trial]):
+    def __init__(self, trials: list[Trial], frames: list[np.ndarray] | None = None):
         if not trials:
             raise ValueError("no training trials")
+        if frames is not None and [len(f) for f in frames] != [t.n for t in trials]:
+            raise ValueError("one gyroscope frame per training trial sample is needed")
         self.keys = [t.key for t in trials]
         sizes = np.array([t.n for t in trials])
         offsets = np.concatenate([[0], np.cumsum(sizes)])
@@ -115,7 +146,8 @@ class TrainingSet:
             dt=np.concatenate([t.sensors().dt for t in trials]).astype(np.float32),
             fs=np.concatenate([np.full(t.n, t.fs) for t in trials]).astype(np.float32),
             q=q.astype(np.float32), valid=np.all(np.isfinite(q), axis=1),
-            start=start, end=end, offsets=offsets)
+            start=start, end=end, offsets=offsets,
+            frame=None if frames is None else np.concatenate(frames))
 
     @property
     def n_samples(self) -> int:
@@ -134,7 +166,8 @@ class TrainingSet:
         past, _ = window_split(window)
         idx = targets[:, None] - past + np.arange(window)[None, :]
         idx = np.clip(idx, self.p.start[targets][:, None], self.p.end[targets][:, None] - 1)
-        return (torch.from_numpy(self.p.acc[idx]), torch.from_numpy(self.p.gyr[idx]),
+        acc = self.p.acc[idx] if self.p.frame is None else derotate_windows(self.p.acc[idx], self.p.frame[targets])
+        return (torch.from_numpy(acc), torch.from_numpy(self.p.gyr[idx]),
                 torch.from_numpy(self.p.fs[targets]), torch.from_numpy(self.p.q[targets]))
 
     # -- GRU ---------------------------------------------------------------------------

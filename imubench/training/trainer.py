@@ -33,7 +33,7 @@ from ..estimators.learned.networks import NORMALISATION, build_network
 from ..estimators.learned.windows import window_split
 from ..runner.provenance import source_version
 from .config import TrainConfig
-from .data import TrainingSet, random_synthetic_trials, resample_trial, split_by_trial
+from .data import TrainingSet, random_synthetic_trials, split_by_trial, window_training_trial
 from .lr_finder import find_lr
 from .memory import tune_malloc
 from .outputs import Progress, RunFolder
@@ -123,8 +123,12 @@ def train(cfg: TrainConfig, log: Callable[[str], None] | None = None) -> dict[st
     torch.manual_seed(cfg.seed)
     net = build_network(cfg.model, **cfg.net).to(device)
     rate = float(getattr(net, "input_rate", 0.0))   # window networks with --net input_rate=HZ: a fixed window duration
-    data = TrainingSet([resample_trial(t, rate) if rate > 0 and abs(t.fs - rate) > 1e-9 * rate else t
-                        for t in train_trials])
+    if cfg.is_sequence:
+        data = TrainingSet(train_trials)
+    else:   # as the estimator prepares a trial: derotated (--net derotate=1) and resampled (--net input_rate=HZ)
+        prepared = [window_training_trial(t, rate, bool(getattr(net, "derotate", False))) for t in train_trials]
+        frames = [f for _, f in prepared]
+        data = TrainingSet([t for t, _ in prepared], None if frames[0] is None else frames)
     window = None if cfg.is_sequence else net.window
     task = make_task(cfg, data, window)
     meta: dict[str, Any] = {

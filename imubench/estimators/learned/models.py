@@ -29,10 +29,11 @@ from ..base import Estimator, EstimatorTags, Param
 from .checkpoint import CheckpointError, load_checkpoint
 from .windows import (
     RESAMPLE_LOOKAHEAD,
+    derotate_windows,
     from_resampled,
     interpolate_strided,
+    network_signals,
     pad_edges,
-    resample_signal,
     strided_targets,
     window_split,
     window_view,
@@ -184,16 +185,18 @@ class WindowEstimator(_LearnedBase):
     def _estimate(self, s: Sensors) -> np.ndarray:
         net = self._net()
         rate = float(getattr(net, "input_rate", 0.0))
-        if rate > 0 and abs(s.fs - rate) > 1e-9 * rate:   # a fixed-rate network: resample, estimate, map back
-            acc, fs = resample_signal(s.acc, s.fs, rate)
-            gyr, _ = resample_signal(s.gyr, s.fs, rate)
-            return Q.remove_heading(from_resampled(self._windows(net, acc, gyr, fs), fs, s.t))
+        acc, gyr, fs, frame = network_signals(s.acc, s.gyr, s.fs, s.dt, rate, bool(getattr(net, "derotate", False)))
+        q = self._windows(net, acc, gyr, fs, frame)
+        if fs != s.fs:   # a fixed-rate network: map its estimates back onto the trial's clock
+            q = from_resampled(q, fs, s.t)
         # slerp between two yaw-free attitudes is not exactly yaw-free: remove the residual (float64)
-        return Q.remove_heading(self._windows(net, s.acc, s.gyr, s.fs))
+        return Q.remove_heading(q)
 
     @torch.no_grad()
-    def _windows(self, net: torch.nn.Module, acc_in: np.ndarray, gyr_in: np.ndarray, fs_in: float) -> np.ndarray:
-        """(N, 4) estimates for signals sampled at ``fs_in`` Hz: strided windows, slerped in between."""
+    def _windows(self, net: torch.nn.Module, acc_in: np.ndarray, gyr_in: np.ndarray, fs_in: float,
+                 frame: np.ndarray | None = None) -> np.ndarray:
+        """(N, 4) estimates for signals sampled at ``fs_in`` Hz: strided windows, slerped in between;
+        with ``frame`` (N, 4) each accelerometer window is turned into its target sample's frame."""
         dev = next(net.parameters()).device
         window, n = net.window, len(acc_in)
         targets = strided_targets(n, int(self.stride))
@@ -204,7 +207,8 @@ class WindowEstimator(_LearnedBase):
         for i in range(0, len(targets), int(self.batch_size)):
             j = idx[i:i + int(self.batch_size)]
             fs = torch.full((len(j),), float(fs_in), device=dev)
-            out.append(net(acc[j].to(dev), gyr[j].to(dev), fs).double().cpu())
+            a = acc[j] if frame is None else derotate_windows(acc[j], frame[targets[i:i + int(self.batch_size)]])
+            out.append(net(a.to(dev), gyr[j].to(dev), fs).double().cpu())
         return interpolate_strided(targets, torch.cat(out).numpy(), n)
 
 

@@ -5,7 +5,9 @@ Window networks take a window of ``N`` samples, ``acc`` (B, N, 3) m/s² specific
 (B, N, 3) rad/s, both in the sensor frame, plus the sampling rate ``fs`` (B,) Hz, and return one
 unit quaternion (B, 4) ``w, x, y, z``, sensor -> earth with ZYX yaw = 0 (the attitude of the
 window's target sample). The GRU takes a whole sequence (B, T, ...) plus its hidden state and
-returns one quaternion per sample (causal, stateful).
+returns one quaternion per sample (causal, stateful). A window network built with ``derotate``
+is given the accelerometer window in the target sample's sensor frame instead
+(:func:`~.windows.network_signals`; the estimator and the trainer prepare it, the layers are the same).
 
 Inputs are scaled inside the network (recorded in every checkpoint as ``normalisation``):
 ``acc / 9.81`` (:data:`~imubench.core.constants.NOMINAL_GRAVITY`), ``gyr`` in rad/s unchanged,
@@ -100,7 +102,7 @@ class WindowNet(nn.Module):
 
     arch: ClassVar[str] = ""
 
-    def __init__(self, window: int, noise_std: float, input_rate: float = 0.0):
+    def __init__(self, window: int, noise_std: float, input_rate: float = 0.0, derotate: bool = False):
         super().__init__()
         if window < 3:
             raise ValueError(f"window must be at least 3 samples, got {window}")
@@ -110,6 +112,11 @@ class WindowNet(nn.Module):
         self.noise_std = float(noise_std)
         #: Hz; 0: the trial's own rate (the paper); else trials are resampled to it in training and inference
         self.input_rate = float(input_rate)
+        #: the accelerometer windows are given in the target sample's frame (gyroscope-derotated at the
+        #: trial's own rate, :func:`~.windows.network_signals`); False: as recorded (the paper)
+        if derotate not in (True, False):   # 0/1 (--net derotate=1) or a bool; not a string such as "false"
+            raise ValueError(f"derotate must be 0 or 1, got {derotate!r}")
+        self.derotate = bool(derotate)
         self.noise_acc = GaussianNoise(noise_std)
         self.noise_gyr = GaussianNoise(noise_std)
 
@@ -152,8 +159,8 @@ class ModelA(WindowNet):
 
     def __init__(self, window: int = 100, filters: int = 128, kernel: int = 11, lstm: int = 128,
                  dense: int = 256, pool: int = 3, dropout: float = 0.2, noise_std: float = 0.25,
-                 input_rate: float = 0.0):
-        super().__init__(window, noise_std, input_rate)
+                 input_rate: float = 0.0, derotate: bool = False):
+        super().__init__(window, noise_std, input_rate, derotate)
         self.filters, self.kernel, self.lstm, self.dense = filters, kernel, lstm, dense
         self.pool, self.dropout_p = pool, dropout
         self.axis_conv = _same_conv(6, 6 * filters, kernel, groups=6)
@@ -172,7 +179,7 @@ class ModelA(WindowNet):
     def config(self) -> dict[str, Any]:
         return {"window": self.window, "filters": self.filters, "kernel": self.kernel, "lstm": self.lstm,
                 "dense": self.dense, "pool": self.pool, "dropout": self.dropout_p, "noise_std": self.noise_std,
-                "input_rate": self.input_rate}
+                "input_rate": self.input_rate, "derotate": self.derotate}
 
     def _axis_branch(self, x: torch.Tensor) -> torch.Tensor:
         """Per-axis convolution, Mish and max-pooling: (B, 6, N) -> (B, 6F, N/3). Without gradient
@@ -212,8 +219,8 @@ class ModelB(WindowNet):
     arch = "modelb"
 
     def __init__(self, window: int = 100, lstm: int = 50, dense: int = 256, dropout: float = 0.2,
-                 noise_std: float = 0.25, input_rate: float = 0.0):
-        super().__init__(window, noise_std, input_rate)
+                 noise_std: float = 0.25, input_rate: float = 0.0, derotate: bool = False):
+        super().__init__(window, noise_std, input_rate, derotate)
         self.lstm, self.dense, self.dropout_p = lstm, dense, dropout
         self.axis_lstms = nn.ModuleList(nn.LSTM(1, lstm, batch_first=True, bidirectional=True) for _ in range(6))
         self.drop = nn.Dropout(dropout)
@@ -225,7 +232,7 @@ class ModelB(WindowNet):
 
     def config(self) -> dict[str, Any]:
         return {"window": self.window, "lstm": self.lstm, "dense": self.dense, "dropout": self.dropout_p,
-                "noise_std": self.noise_std, "input_rate": self.input_rate}
+                "noise_std": self.noise_std, "input_rate": self.input_rate, "derotate": self.derotate}
 
     def forward(self, acc: torch.Tensor, gyr: torch.Tensor, fs: torch.Tensor) -> torch.Tensor:
         a, g, f = self._inputs(acc, gyr, fs)
@@ -251,8 +258,9 @@ class ModelC(WindowNet):
     arch = "modelc"
 
     def __init__(self, window: int = 100, filters: int = 128, kernel: int = 11, lstm: int = 128,
-                 dense: int = 256, pool: int = 3, noise_std: float = 0.25, input_rate: float = 0.0):
-        super().__init__(window, noise_std, input_rate)
+                 dense: int = 256, pool: int = 3, noise_std: float = 0.25, input_rate: float = 0.0,
+                 derotate: bool = False):
+        super().__init__(window, noise_std, input_rate, derotate)
         self.filters, self.kernel, self.lstm, self.dense, self.pool = filters, kernel, lstm, dense, pool
         mish = nn.Mish
 
@@ -272,7 +280,8 @@ class ModelC(WindowNet):
 
     def config(self) -> dict[str, Any]:
         return {"window": self.window, "filters": self.filters, "kernel": self.kernel, "lstm": self.lstm,
-                "dense": self.dense, "pool": self.pool, "noise_std": self.noise_std, "input_rate": self.input_rate}
+                "dense": self.dense, "pool": self.pool, "noise_std": self.noise_std, "input_rate": self.input_rate,
+                "derotate": self.derotate}
 
     def forward(self, acc: torch.Tensor, gyr: torch.Tensor, fs: torch.Tensor) -> torch.Tensor:
         a, g, f = self._inputs(acc, gyr, fs)

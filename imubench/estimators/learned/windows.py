@@ -11,6 +11,12 @@ A network trained at a fixed input rate (``input_rate``, Hz) sees every trial re
 rate (:func:`resample_signal`, the same polyphase filter in training and inference), so its window
 spans a fixed duration (100 samples at 100 Hz: 1 s, whatever the sensor's rate); its estimates are
 slerped back onto the trial's own timestamps (:func:`from_resampled`).
+
+A network with ``derotate`` sees the accelerometer of every window in the sensor frame of the
+window's target sample (:func:`gyro_frame`, :func:`derotate_windows`): the gyroscope is
+integrated at the trial's own rate (before any resampling), so that averaging the window's
+accelerometer samples averages one vector, gravity plus linear acceleration, instead of a vector
+the sensor's rotation smears. The gyroscope channels are left as they are.
 """
 from __future__ import annotations
 
@@ -22,7 +28,7 @@ from scipy.signal import resample_poly
 
 from ...core import quat as Q
 
-__all__ = ["RESAMPLE_LOOKAHEAD",
+__all__ = ["RESAMPLE_LOOKAHEAD", "gyro_frame", "frame_at", "derotate_windows", "network_signals",
            "window_split", "pad_edges", "window_view", "strided_targets", "interpolate_strided", "window_indices",
            "resample_signal", "from_resampled", "resampled_positions"]
 
@@ -105,3 +111,56 @@ def from_resampled(q: np.ndarray, fs_out: float, t: np.ndarray) -> np.ndarray:
         return np.repeat(q, len(t), axis=0)
     j, u = resampled_positions(t, fs_out, len(q))
     return Q.slerp(q[j], q[j + 1], u)
+
+
+def gyro_frame(acc: np.ndarray, gyr: np.ndarray, dt: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    """The specific force in the gyroscope's own frame G: ``(acc_g (N, 3) m/s², q_g (N, 4))``.
+
+    ``q_g`` (sensor -> G) is the strapdown integration of ``gyr`` (rad/s; ``dt`` s, scalar or (N,))
+    from the identity at the first sample (:func:`~imubench.core.quat.integrate_gyro`), and
+    ``acc_g = q_g ⊗ acc ⊗ q_g*``. G drifts with the gyroscope's bias, but ``q_g[t]* ⊗ q_g[k]``, the
+    rotation between two samples, depends only on the gyroscope samples between them, so a window
+    expressed in its target sample's frame (:func:`derotate_windows`) carries no drift from before it.
+    Float64.
+    """
+    q = Q.integrate_gyro(Q.identity(), gyr, dt)
+    return Q.rotate(q, np.asarray(acc, dtype=float)), q
+
+
+def frame_at(q: np.ndarray, fs: float, t_new: np.ndarray) -> np.ndarray:
+    """Quaternions (N, 4) of uniformly sampled ``q`` (``fs`` Hz, first sample at t = 0) at times
+    ``t_new`` (s, from the first sample), by slerp: ``gyro_frame``'s ``q_g`` on a resampled clock."""
+    p = np.asarray(t_new, dtype=float) * fs
+    j = np.clip(np.floor(p).astype(np.int64), 0, max(len(q) - 2, 0))
+    u = np.clip(p - j, 0.0, 1.0)
+    return Q.slerp(q[j], q[np.minimum(j + 1, len(q) - 1)], u)
+
+
+def network_signals(acc: np.ndarray, gyr: np.ndarray, fs: float, dt: np.ndarray | float, input_rate: float,
+                    derotate: bool) -> tuple[np.ndarray, np.ndarray, float, np.ndarray | None]:
+    """A uniformly sampled trial's signals as a window network takes them: ``(acc, gyr, fs, frame)``.
+
+    With ``derotate`` the accelerometer is replaced by ``acc_g`` (:func:`gyro_frame`, at ``fs``) and
+    ``frame`` is ``q_g`` at every returned sample (else None). With ``input_rate`` > 0 (and not
+    ``fs``) both signals are resampled to it (:func:`resample_signal`), and ``frame`` follows by slerp.
+    """
+    frame = None
+    if derotate:
+        acc, frame = gyro_frame(acc, gyr, dt)
+    if input_rate > 0 and abs(fs - input_rate) > 1e-9 * input_rate:
+        acc, fs_out = resample_signal(acc, fs, input_rate)
+        gyr, _ = resample_signal(gyr, fs, input_rate)
+        if frame is not None:
+            frame = frame_at(frame, fs, np.arange(len(acc)) / fs_out)
+        fs = fs_out
+    return acc, gyr, fs, frame
+
+
+def derotate_windows(acc: torch.Tensor | np.ndarray, frame: np.ndarray) -> torch.Tensor | np.ndarray:
+    """Windows of ``acc_g`` (B, N, 3) -> the same specific force in each window's target sample
+    frame, ``q_t* ⊗ acc_g ⊗ q_t`` with ``frame`` = ``q_t`` (B, 4), sensor -> G. Same type and
+    dtype as ``acc`` (torch or numpy); the rotation matrices are built in float64."""
+    R = Q.to_matrix(np.asarray(frame, dtype=float))               # (B, 3, 3), v_G = R v_t
+    if isinstance(acc, torch.Tensor):                              # rows: v_t = v_G @ R
+        return torch.bmm(acc, torch.from_numpy(R).to(acc.dtype).to(acc.device))
+    return np.einsum("bnj,bjk->bnk", acc, R.astype(acc.dtype))
