@@ -352,3 +352,31 @@ def test_sequence_augmentation_turns_each_sequence_by_one_rotation(tmp_path):
     p = train(_cfg(tmp_path, "gp", **kw))
     assert [h["train_loss"] for h in a["history"]] == [h["train_loss"] for h in b["history"]]
     assert [h["train_loss"] for h in a["history"]] != [h["train_loss"] for h in p["history"]]
+
+
+def test_derotating_window_model_trains_on_the_windows_its_estimator_feeds(tmp_path, moving_trial):
+    """--net derotate=1: the trainer's windows of a trial (window_training_trial + TrainingSet) are
+    the estimator's (network_signals + derotate_windows) for the same targets, at the native rate
+    and resampled; the flag is in the checkpoint, changes the estimates, and a string is refused."""
+    from imubench.estimators.learned.windows import derotate_windows, network_signals, window_indices
+    from imubench.training.data import window_training_trial
+
+    for rate in (0.0, 50.0):
+        tr, frame = window_training_trial(moving_trial, rate, True)
+        data = TrainingSet([tr], [frame])
+        targets = data.window_targets(7)
+        acc_t = data.window_batch(targets, 20)[0].numpy()
+        a, _, fs, fr = network_signals(moving_trial.acc, moving_trial.gyr, moving_trial.fs,
+                                       moving_trial.sensors().dt, rate, True)
+        assert fs == pytest.approx(tr.fs) and len(a) == tr.n
+        acc_e = derotate_windows(a[window_indices(len(a), 20, targets)], fr[targets])
+        assert np.max(np.abs(acc_t - acc_e)) < 1e-4
+    res = train(_cfg(tmp_path, "derot", model="modelc", net=dict(window=20, filters=4, lstm=3, dense=8, derotate=1)))
+    net, meta = load_checkpoint(res["best"], expected_arch="modelc")
+    assert net.derotate is True and meta["config"]["derotate"] is True and np.isfinite(meta["val_incl_deg"])
+    q = ModelCEstimator(weights=res["best"], stride=1, device="cpu").estimate(moving_trial)
+    net.derotate = False
+    raw = ModelCEstimator.from_network(net, stride=1, device="cpu").estimate(moving_trial)
+    assert np.max(1 - np.abs(np.sum(q * raw, axis=1))) > 1e-5   # about 1° here
+    with pytest.raises(ValueError, match="derotate must be 0 or 1"):
+        build_network("modelc", window=20, derotate="false")

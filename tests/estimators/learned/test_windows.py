@@ -7,7 +7,10 @@ import torch
 
 from imubench.core import quat as Q
 from imubench.estimators.learned.windows import (
+    derotate_windows,
+    gyro_frame,
     interpolate_strided,
+    network_signals,
     pad_edges,
     strided_targets,
     window_indices,
@@ -76,3 +79,41 @@ def test_from_resampled_slerps_back_onto_the_trial_clock():
     q = from_resampled(rot(tj), fs_out, t)
     assert q.shape == (571, 4)
     assert np.max(np.abs(np.abs(np.sum(q * rot(t - t[0]), axis=1)) - 1)) < 1e-12
+
+
+def _rotating_sensor(fs=100.0, n=3000, seed=1):
+    """A sensor turning at ~2 rad/s per axis, no linear acceleration, ideal readings."""
+    rng = np.random.default_rng(seed)
+    gyr = rng.normal(size=(n, 3)) * 2.0
+    q = Q.integrate_gyro(Q.normalize(rng.normal(size=4)), gyr, 1 / fs)
+    return q, Q.rotate(Q.conj(q), np.array([0.0, 0.0, 9.81])), gyr
+
+
+def test_derotated_window_is_the_target_samples_gravity_at_every_row():
+    """Without linear acceleration every row of a derotated window, edge-padded rows included, is the
+    gravity the target sample's sensor frame sees (numpy in float64; torch in float32)."""
+    q, acc, gyr = _rotating_sensor()
+    acc_g, q_g = gyro_frame(acc, gyr, 0.01)
+    targets = np.array([0, 20, 1234, 2980, 2999])
+    idx = window_indices(len(acc), 100, targets)
+    want = Q.rotate(Q.conj(q[targets]), np.array([0.0, 0.0, 9.81]))[:, None, :]
+    assert np.max(np.abs(derotate_windows(acc_g[idx], q_g[targets]) - want)) < 1e-10
+    as_torch = derotate_windows(torch.from_numpy(acc_g[idx]).float(), q_g[targets])
+    assert as_torch.dtype == torch.float32 and np.max(np.abs(as_torch.double().numpy() - want)) < 1e-5
+    # the raw window is smeared by the rotation (what derotation removes)
+    assert np.max(np.abs(acc[idx] - want)) > 1.0
+
+
+def test_network_signals_derotate_before_resampling():
+    """derotate=False, native rate: the signals as given. With derotate and an input rate the frame
+    follows the resampled clock, so that derotated resampled windows are still the target's gravity
+    (to the resampling filter's ripple)."""
+    q, acc, gyr = _rotating_sensor(fs=200.0, n=6000)
+    a, g, fs, frame = network_signals(acc, gyr, 200.0, 0.005, 0.0, False)
+    assert a is acc and g is gyr and fs == 200.0 and frame is None
+    a, g, fs, frame = network_signals(acc, gyr, 200.0, 0.005, 50.0, True)
+    assert fs == pytest.approx(50.0) and len(a) == len(g) == len(frame) == 1500
+    targets = np.arange(200, 1300, 97)
+    idx = window_indices(len(a), 100, targets)
+    want = Q.rotate(Q.conj(q[targets * 4]), np.array([0.0, 0.0, 9.81]))[:, None, :]
+    assert np.max(np.abs(derotate_windows(a[idx], frame[targets]) - want)) < 0.05
