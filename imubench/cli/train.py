@@ -6,7 +6,7 @@ import shlex
 import click
 
 from ..core.errors import UsageError
-from .common import CATALOG, command_line, console, csv_list, err_console, user_errors
+from .common import CATALOG, DATASET_OPTION, command_line, console, csv_list, err_console, user_errors
 
 
 def _net_options(values) -> dict:
@@ -38,6 +38,7 @@ def _net_options(values) -> dict:
 @CATALOG
 @click.option("--data-root", type=click.Path(file_okay=False), default=None, help="Folder holding the real datasets.")
 @click.option("--trials", "-t", default=None, help="Glob on trial names (comma-separated alternatives).")
+@DATASET_OPTION
 @click.option("--exclude", callback=csv_list, default=None,
               help="Globs on trial keys (dataset/name, comma-separated) to leave out.")
 @click.option("--epochs", type=int, default=50, show_default=True, help="Passes over the training data.")
@@ -100,8 +101,9 @@ def _net_options(values) -> dict:
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 @click.pass_context
 @user_errors
-def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, loss, batch_size, lr, lr_schedule,
-              weight_decay, grad_clip, device, seed, threads, val_fraction, val_trials, stride, windows_per_epoch,
+def train_cmd(ctx, model, datasets, out, data_root, trials, dataset_options, exclude, epochs, loss, batch_size, lr,
+              lr_schedule, weight_decay, grad_clip, device, seed, threads, val_fraction, val_trials, stride,
+              windows_per_epoch,
               val_stride, seq_len, tbptt, warmup, init_from_reference, burn_in, sequences_per_epoch, synthetic,
               augment_rotation, net, malloc_tuning, resume, lr_find, export_to, reproduce_from, tolerance, plugins,
               quiet) -> None:
@@ -124,6 +126,7 @@ def train_cmd(ctx, model, datasets, out, data_root, trials, exclude, epochs, los
 
     try:  # TrainConfig checks the options: what it rejects is a usage error
         cfg = TrainConfig(model=model, datasets=datasets, out=out, data_root=data_root, trials=trials, exclude=exclude,
+                          dataset_options=dataset_options,
                           epochs=epochs, loss=loss,
                           batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, weight_decay=weight_decay,
                           grad_clip=grad_clip, device=device, seed=seed, threads=threads, val_fraction=val_fraction,

@@ -26,6 +26,7 @@ class TrainConfig:
     data_root: str | None = None
     trials: str | None = None            # glob on trial names (comma-separated alternatives)
     exclude: list[str] | None = None     # globs on trial keys "dataset/name" to leave out entirely
+    dataset_options: dict[str, dict[str, Any]] = field(default_factory=dict)   # --dataset-option, per dataset
     epochs: int = 50
     loss: str = "qme"
     batch_size: int | None = None        # windows (A/B/C) or sequences (GRU); None: the model's (500 / 32)

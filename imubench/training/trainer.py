@@ -25,6 +25,7 @@ import torch
 
 from ..core.codehash import hash_memo
 from ..core.metrics import evaluate
+from ..core.names import canonical_name
 from ..core.trial import Trial
 from ..datasets.base import get_dataset, parse_dataset_spec
 from ..datasets.trialcache import cached_trial
@@ -60,9 +61,13 @@ def _validate(cfg: TrainConfig, net: torch.nn.Module, trials: list[Trial]) -> di
 def _load_trials(cfg: TrainConfig) -> list[Trial]:
     """The trials of ``cfg.datasets`` (``--trials`` glob applied), minus ``--exclude`` (never loaded)."""
     trials: list[Trial] = []
+    options = {canonical_name(k): v for k, v in cfg.dataset_options.items()}
+    stray = sorted(set(options) - {parse_dataset_spec(spec.strip())[0] for spec in cfg.datasets})
+    if stray:
+        raise ValueError(f"dataset options given for dataset(s) not trained on: {', '.join(stray)}")
     for spec in cfg.datasets:
         name, split = parse_dataset_spec(spec.strip())
-        ds = get_dataset(name, data_root=cfg.data_root)
+        ds = get_dataset(name, data_root=cfg.data_root, options=options.get(name))
         for trial_name in ds.trials(split, cfg.trials):
             key = f"{name}/{trial_name}"
             if cfg.exclude and any(fnmatch.fnmatchcase(key, p) for p in cfg.exclude):

@@ -380,3 +380,28 @@ def test_derotating_window_model_trains_on_the_windows_its_estimator_feeds(tmp_p
     assert np.max(1 - np.abs(np.sum(q * raw, axis=1))) > 1e-5   # about 1° here
     with pytest.raises(ValueError, match="derotate must be 0 or 1"):
         build_network("modelc", window=20, derotate="false")
+
+
+def test_train_dataset_options_reach_the_adapter(tmp_path, shared_data):
+    """``--dataset-option euroc.subtract_bias=true`` trains on the debiased EuRoC signals (the
+    adapter's option, recorded in the config and its fingerprint); options for a dataset that is not
+    trained on are refused."""
+    from imubench.training.trainer import _load_trials
+
+    if not (shared_data / "euroc").is_dir():
+        pytest.skip(f"EuRoC not found under {shared_data}: real-data test skipped")
+    kw = dict(model="modelc", datasets=["euroc"], out=str(tmp_path / "e"), data_root=str(shared_data))
+    raw, debiased = _load_trials(TrainConfig(**kw)), _load_trials(
+        TrainConfig(**kw, dataset_options={"euroc": {"subtract_bias": True}}))
+    assert [t.meta["bias_subtracted"] for t in raw] == [False] * len(raw)
+    assert [t.meta["bias_subtracted"] for t in debiased] == [True] * len(raw)
+    assert np.max(np.abs(raw[0].gyr - debiased[0].gyr)) > 1e-3
+    assert TrainConfig(**kw).fingerprint() != TrainConfig(**kw, dataset_options={"euroc": {"subtract_bias": True}}
+                                                         ).fingerprint()
+    with pytest.raises(ValueError, match="not trained on: broad"):
+        _load_trials(TrainConfig(**kw, dataset_options={"broad": {"format": "mat"}}))
+    from imubench.cli import main
+    res = CliRunner().invoke(main, ["train", "--model", "modelc", "--datasets", "euroc", "--data-root",
+                                    str(shared_data), "--dataset-option", "euroc.nonsense=1",
+                                    "--out", str(tmp_path / "c")])
+    assert res.exit_code == 2 and "nonsense" in res.output
