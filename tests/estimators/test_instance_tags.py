@@ -34,8 +34,8 @@ def test_instance_tags_follow_the_checkpoint_before_any_estimate(window20):
     assert est.get_tags().lookahead_samples == 11          # window 20 -> 10 samples ahead, + 1 for stride 2
     assert est.clone(stride=1).tags.lookahead_samples == 10
     assert est.tags == est.get_tags() and not est.tags.causal and est.tags.family == "learned"
-    shipped = get_estimator("modelc", device="cpu").tags          # window 100 fed at 100 Hz: in seconds
-    assert shipped.lookahead_samples == 0 and shipped.lookahead_seconds == pytest.approx(0.62)
+    shipped = get_estimator("modelc", device="cpu").tags          # window 100 fed at 50 Hz: in seconds
+    assert shipped.lookahead_samples == 0 and shipped.lookahead_seconds == pytest.approx(1.24)
 
 
 @pytest.mark.parametrize(("input_rate", "fs", "stride"), [(0.0, 100.0, 1), (0.0, 100.0, 3), (50.0, 286.0, 2),

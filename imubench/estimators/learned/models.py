@@ -140,18 +140,13 @@ class WindowEstimator(_LearnedBase):
     """A window network run over every sample: batched windows, strided, slerped in between (the base
     of Models A/B/C and of any window model a :class:`~.declarations.LearnedModel` declares: set ``arch``)."""
 
-    #: the shipped weights (reduced widths, about 1 CPU-hour of training each; docs/learned.md) are far
-    #: from the paper's accuracy: they fail the at-rest checks (Model A by 0.2 deg, B by 0.7, C by 0.4)
+    #: the shipped weights (2 s windows, derotated accelerometer; docs/learned.md) pass the at-rest checks
     expected_failed_checks: ClassVar[dict[str, str]] = {
-        "check_static_tilt": "shipped window network (reduced width, about 1 CPU-hour of training) leaves 0.7-1.2 "
-                             "deg of inclination error at rest (docs/learned.md)",
-        "check_zero_gyro": "shipped window network (reduced width, about 1 CPU-hour of training) leaves 0.7-1.2 "
-                           "deg of inclination error at rest (docs/learned.md)",
         "check_rotation_tracked": YAW_FREE_REASON,
     }
 
     #: look-ahead of a native-rate 100-sample window (50 ahead) at the default stride 2 (+1); get_tags() has the
-    #: loaded network's (the shipped ones, fed at 50 Hz: 1.24 s; Model C at 100 Hz: 0.62 s)
+    #: loaded network's (the shipped ones, fed at 50 Hz: 1.24 s)
     tags = EstimatorTags(family="learned", causal=False, lookahead_samples=51, trainable=True, estimates_heading=False)
     param_help = {
         "weights": "checkpoint file, or 'shipped' for the package's weights",

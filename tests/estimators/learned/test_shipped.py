@@ -55,12 +55,18 @@ def test_shipped_estimators_never_saw_a_broad_test_trial(number, shared_data):
         assert not est.saw_trial(f"broad/{names[0]}"), f"{arch} was trained or validated on broad/{names[0]}"
 
 
-@pytest.mark.parametrize(("arch", "rate", "ahead_s", "ahead_broad"),
-                         [("modela", 50.0, 1.24, 355), ("modelb", 50.0, 1.24, 355), ("modelc", 100.0, 0.62, 178)])
-def test_shipped_window_models_see_fixed_rate_windows_and_declare_their_look_ahead(arch, rate, ahead_s, ahead_broad):
-    """docs/learned.md: the shipped Models A and B are fed at 50 Hz (100-sample windows = 2 s), Model C
-    at 100 Hz (1 s); at the default stride 2 they look 51 + 1 input samples and the resampling
-    filter's 10 ahead: 1.24 s (355 samples of a 285.714 Hz BROAD trial) and 0.62 s (178)."""
+#: which shipped window models take the derotated accelerometer (--net derotate=1)
+DEROTATED = {"modela": True, "modelb": True, "modelc": True}
+
+
+@pytest.mark.parametrize(("arch", "rate", "derotate", "ahead_s", "ahead_broad"),
+                         [(arch, 50.0, DEROTATED[arch], 1.24, 355) for arch in ("modela", "modelb", "modelc")])
+def test_shipped_window_models_see_fixed_rate_windows_and_declare_their_look_ahead(arch, rate, derotate, ahead_s,
+                                                                                  ahead_broad):
+    """docs/learned.md: the shipped Models A, B and C are fed at 50 Hz (100-sample windows = 2 s), with the
+    derotated accelerometer where the docs say so; at the default stride 2 they look 51 + 1 input samples
+    and the resampling filter's 10 ahead: 1.24 s (355 samples of a 285.714 Hz BROAD trial)."""
     est = get_estimator(arch, device="cpu")
     assert est.metadata["config"]["input_rate"] == rate and est.metadata["config"]["window"] == 100
+    assert est.metadata["config"].get("derotate", False) is derotate
     assert est.tags.lookahead_seconds == pytest.approx(ahead_s) and est.tags.lookahead_for(285.714) == ahead_broad
