@@ -1,6 +1,7 @@
-"""Draw docs/img/learning_curves_window.png and learning_curves_gru.png from the training logs in
-docs/train-logs/ (each a run's log.csv) and the shipped checkpoints (one point each, their best
-epoch): `python tools/learning_curves.py` from the repository root."""
+"""Draw docs/img/learning_curves_window.png, learning_curves_window_derotated.png and
+learning_curves_gru.png from the training logs in docs/train-logs/ (each a run's log.csv) and the
+shipped checkpoints (one point each, their best epoch): `python tools/learning_curves.py` from the
+repository root."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -18,7 +19,7 @@ WINDOW_RUNS = {
     "Model B, 2 s windows (input 50 Hz)": "modelb-rate50.csv",
     "Model C, 2 s windows (input 50 Hz)": "modelc-rate50.csv",
     "Model C, 1 s windows (input 100 Hz), 80-epoch plan (stopped)": "modelc-rate100.csv",
-    "Model C, 1 s windows, 24 epochs (shipped)": "modelc-rate100-e24.csv",
+    "Model C, 1 s windows, 24 epochs": "modelc-rate100-e24.csv",
     "Model C, 4 s windows (input 25 Hz, stopped)": "modelc-rate25.csv",
     "Model C, native rate (0.35 s at 286 Hz)": "modelc-long.csv",
     "Model C, 2 s, --synthetic 30 (stopped)": "modelc-rate50-syn30.csv",
@@ -26,6 +27,18 @@ WINDOW_RUNS = {
     "Model C, 2 s, --augment-rotation 30": "modelc-rate50-rot30.csv",
     "Model C, 2 s, --augment-rotation 30, 40 epochs": "modelc-rate50-rot30-e40.csv",
     "Model A, 2 s, --augment-rotation 30": "modela-rate50-rot30.csv",
+}
+#: the derotated-accelerometer runs (--net derotate=1), with the raw-input files they replaced
+DEROTATED_RUNS = {
+    "Model A, 2 s, derotated, --augment-rotation 30 (shipped)": "modela-derot-rate50-rot30.csv",
+    "Model B, 2 s, derotated, --augment-rotation 30 (shipped)": "modelb-derot-rate50-rot30.csv",
+    "Model C, 2 s, derotated, --augment-rotation 30 (shipped)": "modelc-derot-rate50-rot30.csv",
+    "Model A, 4 s, derotated (stopped)": "modela-derot-rate25.csv",
+    "Model B, 4 s, derotated (stopped)": "modelb-derot-rate25.csv",
+    "Model C, 4 s, derotated (stopped)": "modelc-derot-rate25.csv",
+    "Model A, 2 s, raw input (shipped before)": "modela-rate50.csv",
+    "Model B, 2 s, raw input (shipped before)": "modelb-rate50.csv",
+    "Model C, 1 s, raw input (shipped before)": "modelc-rate100-e24.csv",
 }
 GRU_RUNS = {"GRU, 200-epoch cosine plan": "gru-e200.csv",
             "GRU, the same with --augment-rotation 30 (shipped)": "gru-rot30.csv",
@@ -42,6 +55,11 @@ def main() -> None:
                          title="Models A/B/C: validation error against training windows seen",
                          xlabel="training windows seen")
     print("wrote", IMG / "learning_curves_window.png", "from", ", ".join(p.name for p in window.values()))
+    derot = _existing(DEROTATED_RUNS)
+    plot_learning_curves(derot, IMG / "learning_curves_window_derotated.png",
+                         title="Models A/B/C with the derotated accelerometer: validation error against windows seen",
+                         xlabel="training windows seen")
+    print("wrote", IMG / "learning_curves_window_derotated.png", "from", ", ".join(p.name for p in derot.values()))
     gru = _existing(GRU_RUNS)
     plot_learning_curves(gru, IMG / "learning_curves_gru.png", points={"shipped gru.pt": shipped_weights("gru")},
                          title="RIANN-style GRU: validation error against training samples seen",
