@@ -253,6 +253,19 @@ def validate_settings(estimators: list[str | EstimatorSpec],
     return out
 
 
+def options_by_dataset(datasets: list[str], dataset_options: dict[str, dict[str, Any]] | None,
+                       not_in: str = "in the run") -> dict[str, dict[str, Any]]:
+    """``--dataset-option`` values keyed by canonical dataset name; a :class:`UsageError` when one
+    names a dataset that none of the specs ``datasets`` (``name`` or ``name:split``) selects."""
+    options = {canonical_name(k): v for k, v in (dataset_options or {}).items()}
+    names = {parse_dataset_spec(ds.strip())[0] for ds in datasets}
+    stray = sorted(set(options) - names)
+    if stray:
+        raise UsageError(f"dataset options given for dataset(s) not {not_in}: {', '.join(stray)} "
+                         f"(datasets: {', '.join(sorted(names)) or 'none'})")
+    return options
+
+
 def plan_jobs(estimators: list[str | EstimatorSpec], datasets: list[str], trials: str | None = None,
               data_root: str | None = None, params: dict[str, dict[str, Any]] | None = None,
               timeout_s: float | None = None, save_estimates: bool = False,
@@ -271,12 +284,7 @@ def plan_jobs(estimators: list[str | EstimatorSpec], datasets: list[str], trials
     specs = expand_estimators(estimators, params)
     refs: list[TrialRef] = []
     root = str(data_root) if data_root else None
-    options = {canonical_name(k): v for k, v in (dataset_options or {}).items()}
-    names_in_run = {parse_dataset_spec(ds)[0] for ds in datasets}
-    stray = sorted(set(options) - names_in_run)
-    if stray:
-        raise UsageError(f"dataset options given for dataset(s) not in the run: {', '.join(stray)} "
-                         f"(datasets: {', '.join(sorted(names_in_run)) or 'none'})")
+    options = options_by_dataset(datasets, dataset_options)
     for ds in datasets:
         name, split = parse_dataset_spec(ds)
         adapter = get_dataset(name, data_root, options.get(name))

@@ -17,7 +17,7 @@ from ..core.trial import Trial
 from ..datasets.synthetic import SensorModel, TrialSpec, generate_trial
 from ..estimators.learned.windows import (
     derotate_windows,
-    frame_at,
+    from_resampled,
     gyro_frame,
     resample_signal,
     resampled_positions,
@@ -78,7 +78,7 @@ def window_training_trial(trial: Trial, input_rate: float, derotate: bool) -> tu
         fs = trial.fs
         trial = resample_trial(trial, input_rate)
         if frame is not None:
-            frame = frame_at(frame, fs, trial.t - trial.t[0])
+            frame = from_resampled(frame, fs, trial.t)   # q_g (at fs, from the first sample) on the new clock
     return trial, frame
 
 

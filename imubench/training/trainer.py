@@ -25,13 +25,13 @@ import torch
 
 from ..core.codehash import hash_memo
 from ..core.metrics import evaluate
-from ..core.names import canonical_name
 from ..core.trial import Trial
 from ..datasets.base import get_dataset, parse_dataset_spec
 from ..datasets.trialcache import cached_trial
 from ..estimators.learned import models
 from ..estimators.learned.networks import NORMALISATION, build_network
 from ..estimators.learned.windows import window_split
+from ..runner.plan import options_by_dataset
 from ..runner.provenance import source_version
 from .config import TrainConfig
 from .data import TrainingSet, random_synthetic_trials, split_by_trial, window_training_trial
@@ -61,10 +61,7 @@ def _validate(cfg: TrainConfig, net: torch.nn.Module, trials: list[Trial]) -> di
 def _load_trials(cfg: TrainConfig) -> list[Trial]:
     """The trials of ``cfg.datasets`` (``--trials`` glob applied), minus ``--exclude`` (never loaded)."""
     trials: list[Trial] = []
-    options = {canonical_name(k): v for k, v in cfg.dataset_options.items()}
-    stray = sorted(set(options) - {parse_dataset_spec(spec.strip())[0] for spec in cfg.datasets})
-    if stray:
-        raise ValueError(f"dataset options given for dataset(s) not trained on: {', '.join(stray)}")
+    options = options_by_dataset(cfg.datasets, cfg.dataset_options, not_in="trained on")
     for spec in cfg.datasets:
         name, split = parse_dataset_spec(spec.strip())
         ds = get_dataset(name, data_root=cfg.data_root, options=options.get(name))

@@ -28,7 +28,7 @@ from scipy.signal import resample_poly
 
 from ...core import quat as Q
 
-__all__ = ["RESAMPLE_LOOKAHEAD", "gyro_frame", "frame_at", "derotate_windows", "network_signals",
+__all__ = ["RESAMPLE_LOOKAHEAD", "gyro_frame", "derotate_windows", "network_signals",
            "window_split", "pad_edges", "window_view", "strided_targets", "interpolate_strided", "window_indices",
            "resample_signal", "from_resampled", "resampled_positions"]
 
@@ -127,15 +127,6 @@ def gyro_frame(acc: np.ndarray, gyr: np.ndarray, dt: np.ndarray | float) -> tupl
     return Q.rotate(q, np.asarray(acc, dtype=float)), q
 
 
-def frame_at(q: np.ndarray, fs: float, t_new: np.ndarray) -> np.ndarray:
-    """Quaternions (N, 4) of uniformly sampled ``q`` (``fs`` Hz, first sample at t = 0) at times
-    ``t_new`` (s, from the first sample), by slerp: ``gyro_frame``'s ``q_g`` on a resampled clock."""
-    p = np.asarray(t_new, dtype=float) * fs
-    j = np.clip(np.floor(p).astype(np.int64), 0, max(len(q) - 2, 0))
-    u = np.clip(p - j, 0.0, 1.0)
-    return Q.slerp(q[j], q[np.minimum(j + 1, len(q) - 1)], u)
-
-
 def network_signals(acc: np.ndarray, gyr: np.ndarray, fs: float, dt: np.ndarray | float, input_rate: float,
                     derotate: bool) -> tuple[np.ndarray, np.ndarray, float, np.ndarray | None]:
     """A uniformly sampled trial's signals as a window network takes them: ``(acc, gyr, fs, frame)``.
@@ -151,7 +142,7 @@ def network_signals(acc: np.ndarray, gyr: np.ndarray, fs: float, dt: np.ndarray 
         acc, fs_out = resample_signal(acc, fs, input_rate)
         gyr, _ = resample_signal(gyr, fs, input_rate)
         if frame is not None:
-            frame = frame_at(frame, fs, np.arange(len(acc)) / fs_out)
+            frame = from_resampled(frame, fs, np.arange(len(acc)) / fs_out)   # q_g on the new clock
         fs = fs_out
     return acc, gyr, fs, frame
 
