@@ -109,10 +109,11 @@ def test_declarations_are_checked():
         declare_learned_model(LearnedModel("modela", "m:N", "m:E", "window"))
     assert declare_learned_model(learned_model("modela")) is learned_model("modela")     # the same again: no-op
     gru, grucf = learned_model("gru"), learned_model("grucf")
-    assert gru.default_batch_size == 32 and gru.default_grad_clip == 1.0 and gru.advance_function() is None
+    assert gru.default_batch_size == 32 and gru.default_grad_clip == 1.0
+    assert gru.advance_function().__name__ == "gru_advance"
     assert grucf.advance_function().__name__ == "gatedcf_advance"
-    with pytest.raises(ValueError, match="burn_in is for grucf"):
-        TrainConfig(model="gru", datasets=["synthetic"], out="x", burn_in=True)
+    with pytest.raises(ValueError, match="burn_in is for a model declared with `advance`"):
+        TrainConfig(model="modela", datasets=["synthetic"], out="x", burn_in=True)
     bad = LearnedModel("wrongarch", "imubench.estimators.learned.networks:ModelA",
                        "imubench.estimators.learned.models:ModelAEstimator", "window")
     with pytest.raises(TypeError, match="has arch 'modela', expected 'wrongarch'"):

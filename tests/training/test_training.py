@@ -81,6 +81,34 @@ def test_gru_training_path(tmp_path):
     assert est.seen_trials() == set(meta["train_trials"]) | set(meta["val_trials"])
 
 
+def test_derotated_gru_training_with_burn_in(tmp_path):
+    """--net derotate=1 --burn-in: each sequence starts with the averages its trial reached before
+    it (gru_advance equals the averages' own recursion over the prefix), the flag and time
+    constants are in the checkpoint, and the plain GRU refuses --burn-in."""
+    from imubench.estimators.learned.averages import derotated_averages
+    from imubench.estimators.learned.models import gru_advance
+    from imubench.estimators.learned.networks import build_network
+    net = build_network("gru", hidden=4, layers=1, derotate=1)
+    rng = np.random.default_rng(0)
+    acc, gyr, dt = rng.normal(size=(60, 3)) + [0, 0, 9.81], rng.normal(size=(60, 3)), np.full(60, 0.01)
+    state = [x[0].double().numpy().copy() for x in net.initial_state(torch.from_numpy(acc[:1]))]
+    gru_advance(net, acc[:25], gyr[:25], dt[:25], state)
+    gru_advance(net, acc[25:], gyr[25:], dt[25:], state)
+    _, last = derotated_averages(acc, gyr, dt, net.taus, np.repeat(acc[:1], len(net.taus), axis=0))
+    np.testing.assert_array_equal(state[1], last)
+    assert not state[0].any()                                   # the recurrent state stays at zero
+    res = train(_cfg(tmp_path, "grud", model="gru", net=dict(hidden=6, layers=1, derotate=1), epochs=1, seq_len=50,
+                     sequences_per_epoch=8, batch_size=4, loss="incl", burn_in=True))
+    assert np.isfinite(res["val_incl_deg"])
+    net2, meta = load_checkpoint(res["best"], expected_arch="gru")
+    assert meta["config"]["derotate"] is True and net2.taus == net.taus
+    q = GRUEstimator(weights=res["best"], device="cpu").stream().update(acc, gyr, dt)
+    assert q.shape == (60, 4) and np.isfinite(q).all()
+    with pytest.raises(Exception, match="needs --net derotate=1"):
+        train(_cfg(tmp_path, "grup", model="gru", net=dict(hidden=6, layers=1), epochs=1, seq_len=50,
+                   sequences_per_epoch=8, batch_size=4, loss="incl", burn_in=True))
+
+
 def test_gatedcf_training_path(tmp_path):
     res = train(_cfg(tmp_path, "grucf", model="grucf", net=dict(hidden=4), epochs=1, seq_len=40, tbptt=20, warmup=10,
                      init_from_reference=True,
@@ -152,7 +180,7 @@ def test_burn_in_states_equal_running_the_prefix(tmp_path):
     assert np.isfinite(res["val_incl_deg"])
     assert read_checkpoint(res["best"])["metadata"]["training"]["burn_in"] is True
     with pytest.raises(ValueError, match="burn_in"):
-        _cfg(tmp_path, "x", model="gru", burn_in=True)
+        _cfg(tmp_path, "x", model="modelc", burn_in=True)
 
 
 def test_reproduce_repeats_a_recorded_training(tmp_path):

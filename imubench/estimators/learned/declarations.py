@@ -142,7 +142,7 @@ for _decl in (
     LearnedModel("modela", f"{_N}:ModelA", f"{_M}:ModelAEstimator", "window"),
     LearnedModel("modelb", f"{_N}:ModelB", f"{_M}:ModelBEstimator", "window"),
     LearnedModel("modelc", f"{_N}:ModelC", f"{_M}:ModelCEstimator", "window"),
-    LearnedModel("gru", f"{_N}:RiannGRU", f"{_M}:GRUEstimator", "sequence"),
+    LearnedModel("gru", f"{_N}:RiannGRU", f"{_M}:GRUEstimator", "sequence", advance=f"{_M}:gru_advance"),
     LearnedModel("grucf", f"{_N}:GatedCF", f"{_M}:GatedCFEstimator", "sequence", advance=f"{_M}:gatedcf_advance"),
 ):
     declare_learned_model(_decl)

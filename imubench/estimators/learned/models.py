@@ -24,6 +24,7 @@ import torch
 
 from ...core import quat as Q
 from ...core.codehash import file_sha256
+from ...core.errors import UsageError
 from ...core.trial import Sensors
 from ..base import Estimator, EstimatorTags, Param
 from .checkpoint import CheckpointError, load_checkpoint
@@ -307,6 +308,20 @@ class GatedCFEstimator(_LearnedBase):
         with torch.no_grad():
             state = [x[0].double().numpy().copy() for x in net.initial_state(torch.tensor(s.acc[:1]))]
         return Q.remove_heading(gatedcf_advance(net, s.acc, s.gyr, s.dt, state))
+
+
+def gru_advance(net: torch.nn.Module, acc: np.ndarray, gyr: np.ndarray, dt: np.ndarray,
+                state: list[np.ndarray]) -> None:
+    """``--burn-in`` of a derotated GRU (``--net derotate=1``): advance its derotated averages
+    (``state[1]``, (K, 3) m/s², in place) over ``acc`` (N, 3) m/s², ``gyr`` (N, 3) rad/s, ``dt`` (N,) s
+    exactly as inference does; the recurrent state ``state[0]`` stays where it is (zero), as the
+    plain GRU's does at every sequence start (running the GRU over each trial's prefix would cost
+    a pass over the training data per epoch). The averages do not depend on the weights."""
+    if not getattr(net, "derotate", False):
+        raise UsageError("--burn-in for the gru warms its derotated averages: it needs --net derotate=1")
+    from .averages import derotated_averages
+    _, g = derotated_averages(acc, gyr, dt, net.taus, state[1])
+    state[1][...] = g
 
 
 def gatedcf_advance(net: torch.nn.Module, acc: np.ndarray, gyr: np.ndarray, dt: np.ndarray,

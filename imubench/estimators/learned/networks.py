@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -297,31 +298,77 @@ class ModelC(WindowNet):
 class RiannGRU(nn.Module):
     """RIANN-style recurrent estimator: per step ``[acc/9.81, gyr, dt·100]`` (7) -> GRU(hidden,
     layers) -> Dense(4) -> unit quaternion with ZYX yaw = 0. Causal and stateful: feeding a trial
-    in chunks with the returned state equals feeding it at once. (RIANN itself: 2 × GRU(200).)"""
+    in chunks with the returned state equals feeding it at once. (RIANN itself: 2 × GRU(200).)
+
+    With ``derotate`` each step also gets the causal exponential averages of the
+    gyroscope-derotated accelerometer for the time constants ``taus`` (s), divided by 9.81
+    (:func:`~.averages.derotated_averages`, float64, no gradient: they depend on the inputs only),
+    and the state is the pair ``(h (B, layers, hidden), averages (B, K, 3) m/s², float64)``, batch first
+    (:meth:`initial_state`); without it the state is the GRU's ``(layers, B, hidden)``."""
 
     arch = "gru"
 
-    def __init__(self, hidden: int = 200, layers: int = 2, noise_std: float = 0.0, dropout: float = 0.0):
+    def __init__(self, hidden: int = 200, layers: int = 2, noise_std: float = 0.0, dropout: float = 0.0,
+                 derotate: bool = False, taus: tuple[float, ...] | list[float] | None = None):
         super().__init__()
+        if not isinstance(derotate, (bool, int)):
+            raise ValueError(f"gru: derotate must be 0 or 1, got {derotate!r}")
+        from .averages import AVERAGE_TAUS
         self.hidden, self.layers, self.noise_std, self.dropout_p = hidden, layers, float(noise_std), dropout
+        self.derotate = bool(derotate)
+        self.taus = tuple(float(t) for t in (AVERAGE_TAUS if taus is None else taus)) if self.derotate else ()
         self.noise_acc = GaussianNoise(noise_std)
         self.noise_gyr = GaussianNoise(noise_std)
-        self.gru = nn.GRU(7, hidden, num_layers=layers, batch_first=True, dropout=dropout if layers > 1 else 0.0)
+        self.gru = nn.GRU(7 + 3 * len(self.taus), hidden, num_layers=layers, batch_first=True,
+                          dropout=dropout if layers > 1 else 0.0)
         self.out = nn.Linear(hidden, 4)
 
     def config(self) -> dict[str, Any]:
-        return {"hidden": self.hidden, "layers": self.layers, "noise_std": self.noise_std, "dropout": self.dropout_p}
+        cfg = {"hidden": self.hidden, "layers": self.layers, "noise_std": self.noise_std, "dropout": self.dropout_p}
+        if self.derotate:
+            cfg.update(derotate=True, taus=list(self.taus))
+        return cfg
+
+    def initial_state(self, acc0: torch.Tensor, q0: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
+        """The derotated GRU's state before samples ``acc0`` (B, 3): zero hidden state, every average
+        at ``acc0``. Feeding that sample from it turns the averages by its gyroscope step (nothing
+        at rest), where ``state=None`` starts them at it exactly. (``q0``: unused, no attitude state.)"""
+        if not self.derotate:
+            raise ValueError("gru: a start state (--burn-in) needs --net derotate=1; the plain GRU starts at zero")
+        h = torch.zeros(acc0.shape[0], self.layers, self.hidden, dtype=acc0.dtype, device=acc0.device)
+        return h, acc0[:, None, :].double().repeat(1, len(self.taus), 1)
+
+    def _averages(self, acc: torch.Tensor, gyr: torch.Tensor, dt: torch.Tensor,
+                  g0: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Derotated averages (B, T, 3K) in ``acc``'s dtype and their last values (B, K, 3, float64),
+        from ``g0`` (B, K, 3) or, None, from the first samples."""
+        from .averages import derotated_averages
+        a, w, d = (x.detach().double().cpu().numpy() for x in (acc, gyr, dt))
+        g = [None] * len(a) if g0 is None else g0.detach().double().cpu().numpy()
+        feats, last = zip(*(derotated_averages(a[b], w[b], d[b], self.taus, g[b]) for b in range(len(a))), strict=True)
+        f = torch.from_numpy(np.stack(feats).reshape(len(a), a.shape[1], -1)).to(acc.dtype).to(acc.device)
+        return f, torch.from_numpy(np.stack(last)).to(acc.device)
 
     def forward(self, acc: torch.Tensor, gyr: torch.Tensor, dt: torch.Tensor,
-                state: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """``acc``, ``gyr`` (B, T, 3), ``dt`` (B, T) s -> (quaternions (B, T, 4), state (layers, B, hidden))."""
+                state: torch.Tensor | tuple[torch.Tensor, ...] | None = None):
+        """``acc``, ``gyr`` (B, T, 3), ``dt`` (B, T) s -> (quaternions (B, T, 4), state)."""
         if acc.ndim != 3 or acc.shape[-1] != 3 or gyr.shape != acc.shape or dt.shape != acc.shape[:2]:
             raise ValueError(f"gru: expected acc, gyr (B, T, 3) and dt (B, T), got {tuple(acc.shape)}, "
                              f"{tuple(gyr.shape)}, {tuple(dt.shape)}")
-        x = torch.cat([self.noise_acc(acc) * NORMALISATION["acc_scale"],
-                       self.noise_gyr(gyr) * NORMALISATION["gyr_scale"],
-                       (dt * NORMALISATION["dt_scale"]).unsqueeze(-1).to(acc.dtype)], dim=-1)
-        h, state = self.gru(x, state)
+        acc, gyr = self.noise_acc(acc), self.noise_gyr(gyr)
+        parts = [acc * NORMALISATION["acc_scale"], gyr * NORMALISATION["gyr_scale"],
+                 (dt * NORMALISATION["dt_scale"]).unsqueeze(-1).to(acc.dtype)]
+        if self.derotate:
+            if state is None:
+                h0, g0 = torch.zeros(acc.shape[0], self.layers, self.hidden, dtype=acc.dtype, device=acc.device), None
+            else:
+                h0, g0 = state
+            feats, g_last = self._averages(acc, gyr, dt, g0)
+            h, h_last = self.gru(torch.cat(parts + [feats * NORMALISATION["acc_scale"]], dim=-1),
+                                 h0.transpose(0, 1).contiguous().to(acc.dtype))
+            state = (h_last.transpose(0, 1), g_last)
+        else:
+            h, state = self.gru(torch.cat(parts, dim=-1), state)
         q = tquat.normalize(tquat.remove_heading(tquat.normalize(self.out(h))))
         return q, state
 

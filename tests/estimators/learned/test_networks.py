@@ -83,9 +83,10 @@ def test_default_widths_are_the_authors_code(arch):
         assert net.hidden[0].in_features == 33 * 128 + 256 + 100 * 256
 
 
-def test_gru_streaming_equals_full_sequence(tiny):
+@pytest.mark.parametrize("derotate", [False, True])
+def test_gru_streaming_equals_full_sequence(tiny, derotate):
     torch.manual_seed(1)
-    net = build_network("gru", **tiny["gru"]).eval()
+    net = build_network("gru", **tiny["gru"], derotate=derotate).eval()
     acc, gyr, _ = _window_batch(b=2, n=20)
     dt = torch.full((2, 20), 0.005)
     full, _ = net(acc, gyr, dt)
@@ -96,6 +97,28 @@ def test_gru_streaming_equals_full_sequence(tiny):
     torch.testing.assert_close(torch.cat(parts, dim=1), full, rtol=0, atol=1e-6)
     assert full.shape == (2, 20, 4)
     np.testing.assert_allclose(Q.heading(full.detach().double().numpy()), 0.0, atol=1e-5)
+
+
+def test_derotated_gru_sees_the_averages(tiny):
+    """derotate=1 adds the derotated averages (numpy reference) as inputs: the network's first
+    layer gets them, its state carries them, and a string flag is refused."""
+    from imubench.estimators.learned.averages import AVERAGE_TAUS, derotated_averages
+    torch.manual_seed(3)
+    net = build_network("gru", **tiny["gru"], derotate=1).eval()
+    assert net.gru.input_size == 7 + 3 * len(AVERAGE_TAUS) and net.config()["taus"] == list(AVERAGE_TAUS)
+    acc, gyr, _ = _window_batch(b=2, n=20)
+    dt = torch.full((2, 20), 0.005)
+    seen = []
+    net.gru.register_forward_hook(lambda m, inp, out: seen.append(inp[0]))
+    _, (h, g) = net(acc, gyr, dt)
+    ref, last = derotated_averages(acc[1].double().numpy(), gyr[1].double().numpy(), 0.005)
+    np.testing.assert_allclose(seen[0][1, :, 7:].numpy(), ref.reshape(20, -1) / 9.81, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(g[1].numpy(), last, rtol=0, atol=1e-6)
+    assert h.shape == (2, tiny["gru"]["layers"], tiny["gru"]["hidden"]) and g.dtype == torch.float64
+    plain = build_network("gru", **tiny["gru"])
+    assert plain.gru.input_size == 7 and "derotate" not in plain.config()
+    with pytest.raises(ValueError, match="derotate must be 0 or 1"):
+        build_network("gru", **tiny["gru"], derotate="false")
 
 
 def test_unknown_architecture():

@@ -1,0 +1,85 @@
+"""Causal exponential averages of the gyroscope-derotated accelerometer, per sample.
+
+For time constants ``τ_j`` (s) the average ``g_j`` is a vector in the sensor frame of the current
+sample: at every sample the previous average is turned into the new frame with the gyroscope and
+then moved towards the new accelerometer sample,
+
+    g_j[k] = (1 - α_jk) · Δ_k* ⊗ g_j[k-1] ⊗ Δ_k + α_jk · acc[k],   α_jk = 1 - exp(-dt[k] / τ_j),
+
+with ``Δ_k = exp(gyr[k]·dt[k]/2)`` the rotation over the interval ending at sample ``k`` (the
+convention of :func:`~imubench.core.quat.integrate_gyro`), and ``g_j[0] = acc[0]`` at a trial's
+first sample. Linear
+acceleration that averages to zero over ``τ_j`` averages out and gravity remains, with the
+gyroscope's drift over about ``τ_j`` (a complementary filter's gravity estimate with gain
+``1/τ_j``, one per time constant, no learning). These are the derotated input of the GRU
+(``--net derotate=1``); the recursion is exact for any ``dt`` and runs in float64.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ...core.jit import njit
+
+__all__ = ["AVERAGE_TAUS", "derotated_averages"]
+
+#: time constants (s) of the derotated GRU's averages
+AVERAGE_TAUS = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
+
+
+@njit(fastmath=False)
+def _averages_kernel(acc, gyr, dt, taus, g, out):  # pragma: no cover - compiled
+    """Advance ``g`` (K, 3) over acc, gyr (N, 3) and dt (N,); ``out`` (N, K, 3) gets every step."""
+    n, k = acc.shape[0], taus.shape[0]
+    for i in range(n):
+        h = dt[i]
+        wx, wy, wz = gyr[i, 0] * h, gyr[i, 1] * h, gyr[i, 2] * h
+        angle = math.sqrt(wx * wx + wy * wy + wz * wz)
+        c = math.cos(0.5 * angle)
+        s = math.sin(0.5 * angle) / angle if angle > 1e-12 else 0.5
+        # Δ = (c, s·w); v' = Δ* ⊗ v ⊗ Δ = R(Δ)^T v
+        qx, qy, qz = -s * wx, -s * wy, -s * wz
+        for j in range(k):
+            a = 1.0 - math.exp(-h / taus[j])
+            vx, vy, vz = g[j, 0], g[j, 1], g[j, 2]
+            tx = 2.0 * (qy * vz - qz * vy)
+            ty = 2.0 * (qz * vx - qx * vz)
+            tz = 2.0 * (qx * vy - qy * vx)
+            rx = vx + c * tx + (qy * tz - qz * ty)
+            ry = vy + c * ty + (qz * tx - qx * tz)
+            rz = vz + c * tz + (qx * ty - qy * tx)
+            g[j, 0] = (1.0 - a) * rx + a * acc[i, 0]
+            g[j, 1] = (1.0 - a) * ry + a * acc[i, 1]
+            g[j, 2] = (1.0 - a) * rz + a * acc[i, 2]
+            out[i, j, 0] = g[j, 0]
+            out[i, j, 1] = g[j, 1]
+            out[i, j, 2] = g[j, 2]
+
+
+def derotated_averages(acc: np.ndarray, gyr: np.ndarray, dt: np.ndarray | float, taus=AVERAGE_TAUS,
+                       state: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """acc (N, 3) m/s², gyr (N, 3) rad/s, dt (N,) or scalar s -> ``(averages (N, K, 3) m/s², state
+    (K, 3))``, sensor frame of each sample, one row per time constant in ``taus`` (s). ``state`` is
+    the averages at the sample before ``acc[0]`` (None: ``acc[0]`` starts a trial, every average is
+    ``acc[0]`` there); the returned one continues, so feeding a trial in pieces equals feeding it at once."""
+    acc = np.ascontiguousarray(acc, dtype=np.float64)
+    gyr = np.ascontiguousarray(gyr, dtype=np.float64)
+    n = len(acc)
+    dt = np.ascontiguousarray(np.broadcast_to(np.asarray(dt, dtype=np.float64), (n,)))
+    taus = np.ascontiguousarray(taus, dtype=np.float64)
+    if acc.ndim != 2 or acc.shape[1] != 3 or gyr.shape != acc.shape:
+        raise ValueError(f"expected acc and gyr of shape (N, 3), got {acc.shape} and {gyr.shape}")
+    if np.any(taus <= 0):
+        raise ValueError(f"time constants must be positive, got {taus.tolist()}")
+    out = np.empty((n, len(taus), 3))
+    first = 0
+    if state is None:                      # a trial's first sample: no interval before it
+        g = np.repeat(acc[:1], len(taus), axis=0) if n else np.zeros((len(taus), 3))
+        out[:1] = g
+        first = 1
+    else:
+        g = np.array(state, dtype=np.float64).reshape(len(taus), 3)
+    if n > first:
+        _averages_kernel(acc[first:], gyr[first:], dt[first:], taus, g, out[first:])
+    return out, g
