@@ -73,7 +73,8 @@ class TrainConfig:
         if self.augment_rotation and self.burn_in:
             raise ValueError("augment_rotation excludes burn_in (the burn-in state is that of the unturned sensor)")
         if self.burn_in and (self.spec.advance is None or self.init_from_reference):
-            raise ValueError("burn_in is for a model declared with `advance` (grucf, the derotated gru), and excludes init_from_reference")
+            raise ValueError("burn_in is for a model declared with `advance` (grucf, the derotated gru), "
+                             "and excludes init_from_reference")
 
     @property
     def spec(self) -> LearnedModel:
