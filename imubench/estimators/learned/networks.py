@@ -304,29 +304,37 @@ class RiannGRU(nn.Module):
     gyroscope-derotated accelerometer for the time constants ``taus`` (s), divided by 9.81
     (:func:`~.averages.derotated_averages`, float64, no gradient: they depend on the inputs only),
     and the state is the pair ``(h (B, layers, hidden), averages (B, K, 3) m/s², float64)``, batch first
-    (:meth:`initial_state`); without it the state is the GRU's ``(layers, B, hidden)``."""
+    (:meth:`initial_state`); without it the state is the GRU's ``(layers, B, hidden)``. With ``skip``
+    (needs ``derotate``) the output layer sees the averages beside the GRU's output: a linear map of
+    a gravity vector ``g`` (sensor frame), ``(|g| + g_z, g_y, -g_x, 0)``, is a quaternion whose
+    inclination is ``g``'s, so the layer alone can already express any fixed blend of the averages."""
 
     arch = "gru"
 
     def __init__(self, hidden: int = 200, layers: int = 2, noise_std: float = 0.0, dropout: float = 0.0,
-                 derotate: bool = False, taus: tuple[float, ...] | list[float] | None = None):
+                 derotate: bool = False, taus: tuple[float, ...] | list[float] | None = None, skip: bool = False):
         super().__init__()
-        if not isinstance(derotate, (bool, int)):
-            raise ValueError(f"gru: derotate must be 0 or 1, got {derotate!r}")
+        for name, flag in (("derotate", derotate), ("skip", skip)):
+            if not isinstance(flag, (bool, int)):
+                raise ValueError(f"gru: {name} must be 0 or 1, got {flag!r}")
+        if skip and not derotate:
+            raise ValueError("gru: skip=1 (the output layer sees the derotated averages) needs derotate=1")
         from .averages import AVERAGE_TAUS
         self.hidden, self.layers, self.noise_std, self.dropout_p = hidden, layers, float(noise_std), dropout
-        self.derotate = bool(derotate)
+        self.derotate, self.skip = bool(derotate), bool(skip)
         self.taus = tuple(float(t) for t in (AVERAGE_TAUS if taus is None else taus)) if self.derotate else ()
         self.noise_acc = GaussianNoise(noise_std)
         self.noise_gyr = GaussianNoise(noise_std)
         self.gru = nn.GRU(7 + 3 * len(self.taus), hidden, num_layers=layers, batch_first=True,
                           dropout=dropout if layers > 1 else 0.0)
-        self.out = nn.Linear(hidden, 4)
+        self.out = nn.Linear(hidden + (3 * len(self.taus) if self.skip else 0), 4)
 
     def config(self) -> dict[str, Any]:
         cfg = {"hidden": self.hidden, "layers": self.layers, "noise_std": self.noise_std, "dropout": self.dropout_p}
         if self.derotate:
             cfg.update(derotate=True, taus=list(self.taus))
+        if self.skip:
+            cfg.update(skip=True)
         return cfg
 
     def initial_state(self, acc0: torch.Tensor, q0: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
@@ -364,9 +372,11 @@ class RiannGRU(nn.Module):
             else:
                 h0, g0 = state
             feats, g_last = self._averages(acc, gyr, dt, g0)
-            h, h_last = self.gru(torch.cat(parts + [feats * NORMALISATION["acc_scale"]], dim=-1),
-                                 h0.transpose(0, 1).contiguous().to(acc.dtype))
+            feats = feats * NORMALISATION["acc_scale"]
+            h, h_last = self.gru(torch.cat(parts + [feats], dim=-1), h0.transpose(0, 1).contiguous().to(acc.dtype))
             state = (h_last.transpose(0, 1), g_last)
+            if self.skip:
+                h = torch.cat([h, feats], dim=-1)
         else:
             h, state = self.gru(torch.cat(parts, dim=-1), state)
         q = tquat.normalize(tquat.remove_heading(tquat.normalize(self.out(h))))

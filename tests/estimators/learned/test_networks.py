@@ -119,6 +119,28 @@ def test_derotated_gru_sees_the_averages(tiny):
     assert plain.gru.input_size == 7 and "derotate" not in plain.config()
     with pytest.raises(ValueError, match="derotate must be 0 or 1"):
         build_network("gru", **tiny["gru"], derotate="false")
+    with pytest.raises(ValueError, match="needs derotate=1"):
+        build_network("gru", **tiny["gru"], skip=1)
+
+
+def test_skip_head_expresses_an_average_exactly(tiny):
+    """skip=1: with the GRU's part of the output layer zeroed and the layer mapping the 4 s average
+    g to (1 + g_z, g_y, -g_x, 0) (g divided by 9.81), the output's gravity direction is that average's."""
+    from imubench.estimators.learned.averages import derotated_averages
+    net = build_network("gru", **tiny["gru"], derotate=1, skip=1).eval()
+    assert net.out.in_features == tiny["gru"]["hidden"] + 18 and net.config()["skip"] is True
+    j = tiny["gru"]["hidden"] + 3 * net.taus.index(4.0)          # the 4 s average's columns
+    with torch.no_grad():
+        net.out.weight.zero_()
+        net.out.bias.copy_(torch.tensor([1.0, 0, 0, 0]))
+        net.out.weight[0, j + 2], net.out.weight[1, j + 1], net.out.weight[2, j] = 1.0, 1.0, -1.0
+    acc, gyr, _ = _window_batch(b=2, n=20)
+    q, _ = net(acc, gyr, torch.full((2, 20), 0.005))
+    g, _ = derotated_averages(acc[0].double().numpy(), gyr[0].double().numpy(), 0.005)
+    g4 = g[:, net.taus.index(4.0)]
+    up = Q.rotate(Q.conj(q[0].detach().double().numpy()), np.array([0.0, 0.0, 1.0]))   # gravity direction, sensor frame
+    cos = np.sum(up * g4, axis=1) / np.linalg.norm(g4, axis=1)
+    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 0.5
 
 
 def test_unknown_architecture():
