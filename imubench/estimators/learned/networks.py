@@ -307,27 +307,41 @@ class RiannGRU(nn.Module):
     (:meth:`initial_state`); without it the state is the GRU's ``(layers, B, hidden)``. With ``skip``
     (needs ``derotate``) the output layer sees the averages beside the GRU's output: a linear map of
     a gravity vector ``g`` (sensor frame), ``(|g| + g_z, g_y, -g_x, 0)``, is a quaternion whose
-    inclination is ``g``'s, so the layer alone can already express any fixed blend of the averages."""
+    inclination is ``g``'s, so the layer alone can already express any fixed blend of the averages.
+    With ``blend`` (needs ``derotate``) the output layer gives, per step, softmax weights of the K
+    averages and a correction vector (zero at initialisation): the estimate is the yaw-free attitude
+    whose up direction is the weighted average plus the correction (:func:`~.tquat.from_gravity`):
+    a complementary filter whose time constant the GRU picks per sample."""
 
     arch = "gru"
 
     def __init__(self, hidden: int = 200, layers: int = 2, noise_std: float = 0.0, dropout: float = 0.0,
-                 derotate: bool = False, taus: tuple[float, ...] | list[float] | None = None, skip: bool = False):
+                 derotate: bool = False, taus: tuple[float, ...] | list[float] | None = None, skip: bool = False,
+                 blend: bool = False):
         super().__init__()
-        for name, flag in (("derotate", derotate), ("skip", skip)):
+        for name, flag in (("derotate", derotate), ("skip", skip), ("blend", blend)):
             if not isinstance(flag, (bool, int)):
                 raise ValueError(f"gru: {name} must be 0 or 1, got {flag!r}")
-        if skip and not derotate:
-            raise ValueError("gru: skip=1 (the output layer sees the derotated averages) needs derotate=1")
+        if (skip or blend) and not derotate:
+            raise ValueError(f"gru: {'skip' if skip else 'blend'}=1 (an output from the derotated averages) needs "
+                             "derotate=1")
+        if skip and blend:
+            raise ValueError("gru: skip=1 and blend=1 are two different output layers; choose one")
         from .averages import AVERAGE_TAUS
         self.hidden, self.layers, self.noise_std, self.dropout_p = hidden, layers, float(noise_std), dropout
-        self.derotate, self.skip = bool(derotate), bool(skip)
+        self.derotate, self.skip, self.blend = bool(derotate), bool(skip), bool(blend)
         self.taus = tuple(float(t) for t in (AVERAGE_TAUS if taus is None else taus)) if self.derotate else ()
         self.noise_acc = GaussianNoise(noise_std)
         self.noise_gyr = GaussianNoise(noise_std)
         self.gru = nn.GRU(7 + 3 * len(self.taus), hidden, num_layers=layers, batch_first=True,
                           dropout=dropout if layers > 1 else 0.0)
-        self.out = nn.Linear(hidden + (3 * len(self.taus) if self.skip else 0), 4)
+        if self.blend:      # K weights of the averages, then a 3-vector correction that starts at zero
+            self.out = nn.Linear(hidden, len(self.taus) + 3)
+            with torch.no_grad():
+                self.out.weight[len(self.taus):].zero_()
+                self.out.bias[len(self.taus):].zero_()
+        else:
+            self.out = nn.Linear(hidden + (3 * len(self.taus) if self.skip else 0), 4)
 
     def config(self) -> dict[str, Any]:
         cfg = {"hidden": self.hidden, "layers": self.layers, "noise_std": self.noise_std, "dropout": self.dropout_p}
@@ -335,6 +349,8 @@ class RiannGRU(nn.Module):
             cfg.update(derotate=True, taus=list(self.taus))
         if self.skip:
             cfg.update(skip=True)
+        if self.blend:
+            cfg.update(blend=True)
         return cfg
 
     def initial_state(self, acc0: torch.Tensor, q0: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
@@ -375,6 +391,12 @@ class RiannGRU(nn.Module):
             feats = feats * NORMALISATION["acc_scale"]
             h, h_last = self.gru(torch.cat(parts + [feats], dim=-1), h0.transpose(0, 1).contiguous().to(acc.dtype))
             state = (h_last.transpose(0, 1), g_last)
+            if self.blend:
+                o = self.out(h)
+                k = len(self.taus)
+                w = torch.softmax(o[..., :k], dim=-1).unsqueeze(-1)
+                up = (w * feats.reshape(*feats.shape[:-1], k, 3)).sum(-2) + o[..., k:]
+                return tquat.normalize(tquat.from_gravity(up)), state
             if self.skip:
                 h = torch.cat([h, feats], dim=-1)
         else:

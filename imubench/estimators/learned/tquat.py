@@ -55,6 +55,16 @@ def remove_heading(q: torch.Tensor, eps: float = 1e-9) -> torch.Tensor:
     return mul(torch.stack([c, zero, zero, -s], dim=-1), q)
 
 
+def from_gravity(g: torch.Tensor) -> torch.Tensor:
+    """Yaw-free (ZYX yaw = 0) unit quaternions (..., 4), sensor -> earth, whose sensor-frame up
+    direction is ``g`` (..., 3) of any length: roll ``atan2(g_y, g_z)``, pitch
+    ``atan2(-g_x, hypot(g_y, g_z))``, ``q = q_y(pitch) ⊗ q_x(roll)``."""
+    roll = torch.atan2(g[..., 1], g[..., 2])
+    pitch = torch.atan2(-g[..., 0], torch.sqrt(g[..., 1] ** 2 + g[..., 2] ** 2 + 1e-30))
+    cr, sr, cp, sp = torch.cos(roll / 2), torch.sin(roll / 2), torch.cos(pitch / 2), torch.sin(pitch / 2)
+    return torch.stack([cp * cr, cp * sr, sp * cr, -sp * sr], dim=-1)
+
+
 def error_quat(q_est: torch.Tensor, q_ref: torch.Tensor) -> torch.Tensor:
     """Earth-frame error ``q_est ⊗ q_ref*`` (as :func:`imubench.core.metrics.error_quat`)."""
     return mul(q_est, conj(q_ref))

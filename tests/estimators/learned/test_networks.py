@@ -121,6 +121,31 @@ def test_derotated_gru_sees_the_averages(tiny):
         build_network("gru", **tiny["gru"], derotate="false")
     with pytest.raises(ValueError, match="needs derotate=1"):
         build_network("gru", **tiny["gru"], skip=1)
+    with pytest.raises(ValueError, match="needs derotate=1"):
+        build_network("gru", **tiny["gru"], blend=1)
+    with pytest.raises(ValueError, match="choose one"):
+        build_network("gru", **tiny["gru"], derotate=1, skip=1, blend=1)
+
+
+def test_blend_head_is_a_weighted_average_of_the_averages(tiny):
+    """blend=1: untrained (zero correction) the output's up direction is the softmax-weighted
+    average of the derotated averages; with the weight logits forced, that of one time constant."""
+    from imubench.estimators.learned.averages import derotated_averages
+    torch.manual_seed(4)
+    net = build_network("gru", **tiny["gru"], derotate=1, blend=1).eval()
+    assert net.config()["blend"] is True and net.out.out_features == 6 + 3
+    acc, gyr, _ = _window_batch(b=2, n=20)
+    dt = torch.full((2, 20), 0.005)
+    g, _ = derotated_averages(acc[1].double().numpy(), gyr[1].double().numpy(), 0.005)
+    with torch.no_grad():
+        net.out.weight.zero_()
+        net.out.bias.zero_()
+        net.out.bias[net.taus.index(2.0)] = 50.0                    # all weight on the 2 s average
+    q, _ = net(acc, gyr, dt)
+    up = Q.rotate(Q.conj(q[1].detach().double().numpy()), np.array([0.0, 0.0, 1.0]))
+    g2 = g[:, net.taus.index(2.0)]
+    np.testing.assert_allclose(up, g2 / np.linalg.norm(g2, axis=1, keepdims=True), atol=2e-6)
+    np.testing.assert_allclose(Q.heading(q.detach().double().numpy()), 0.0, atol=1e-5)
 
 
 def test_skip_head_expresses_an_average_exactly(tiny):

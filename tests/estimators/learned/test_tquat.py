@@ -44,3 +44,17 @@ def test_error_angles_match_metrics(random_quats):
     np.testing.assert_allclose(tquat.inclination_angle(torch.tensor(a), torch.tensor(b)).numpy(), ref["inclination"],
                                atol=1e-7)
     np.testing.assert_allclose(tquat.total_angle(torch.tensor(a), torch.tensor(b)).numpy(), ref["total"], atol=1e-7)
+
+
+def test_from_gravity_points_up_along_g_without_yaw(random_quats):
+    from imubench.core import quat as Q
+    from imubench.estimators.learned.tquat import from_gravity
+    rng = np.random.default_rng(7)
+    q = random_quats(rng, 500)
+    up = Q.rotate(Q.conj(q), np.array([0.0, 0.0, 1.0])) * rng.uniform(0.2, 3.0, size=(500, 1))
+    out = from_gravity(torch.from_numpy(up)).numpy()
+    np.testing.assert_allclose(np.linalg.norm(out, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(Q.heading(out), 0.0, atol=1e-9)
+    back = Q.rotate(Q.conj(out), np.array([0.0, 0.0, 1.0]))
+    np.testing.assert_allclose(back, up / np.linalg.norm(up, axis=1, keepdims=True), atol=1e-9)
+    np.testing.assert_allclose(np.abs(np.sum(out * Q.remove_heading(q), axis=1)), 1.0, atol=1e-9)
