@@ -40,9 +40,15 @@ DEROTATED_RUNS = {
     "Model B, 2 s, raw input (shipped before)": "modelb-rate50.csv",
     "Model C, 1 s, raw input (shipped before)": "modelc-rate100-e24.csv",
 }
-GRU_RUNS = {"GRU, 200-epoch cosine plan": "gru-e200.csv",
-            "GRU, the same with --augment-rotation 30 (shipped)": "gru-rot30.csv",
-            "GRU, --augment-rotation 180 (stopped)": "gru-rot180.csv"}
+GRU_RUNS = {"GRU, raw input, 200-epoch cosine plan": "gru-e200.csv",
+            "GRU, raw input, the same with --augment-rotation 30 (shipped before)": "gru-rot30.csv",
+            "GRU, raw input, --augment-rotation 180 (stopped)": "gru-rot180.csv",
+            "GRU, derotated averages, 60 epochs": "gru-derot-e60.csv",
+            "GRU, derotated averages, 200 epochs (stopped)": "gru-derot.csv",
+            "GRU, derotated averages, skip=1, 100 epochs (stopped)": "gru-derot-skip-e100.csv",
+            "GRU, derotated averages, blend=1, 60 epochs": "gru-derot-blend-e60.csv",
+            "GRU, derotated averages, blend=1, dropout 0.2, 60 epochs": "gru-derot-blend-drop-e60.csv",
+            "GRU, derotated averages, blend=1, 120 epochs (shipped)": "gru-derot-blend-e120.csv"}
 
 
 def _existing(runs: dict[str, str]) -> dict[str, Path]:

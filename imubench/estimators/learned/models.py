@@ -227,12 +227,14 @@ class ModelCEstimator(WindowEstimator):
 
 
 class GRUEstimator(_LearnedBase):
-    """RIANN-style GRU trained by imubench: causal, stateful, inputs acc, gyr and dt per sample."""
+    """RIANN-style GRU trained by imubench: causal, stateful, inputs acc, gyr and dt per sample (the
+    shipped one also the derotated accelerometer averages, and it blends them: ``--net derotate=1
+    --net blend=1``, docs/learned.md)."""
 
     expected_failed_checks: ClassVar[dict[str, str]] = {
-        "check_static_tilt": "shipped GRU (70 min CPU training, 286 and 100 Hz data only) leaves 2.2 deg at rest "
-                             "at 50 Hz (1.2 deg at 286 Hz)",
-        "check_zero_gyro": "shipped GRU (70 min CPU training) leaves 1.0 deg at rest with an exact-zero gyroscope",
+        "check_static_tilt": "shipped GRU (41 CPU-min training, 286 and 100 Hz data only) leaves 0.58 deg at rest "
+                             "at 50 Hz",
+        "check_zero_gyro": "shipped GRU leaves 0.58 deg at rest with an exact-zero gyroscope",
         "check_rotation_tracked": YAW_FREE_REASON,
     }
 

@@ -70,3 +70,12 @@ def test_shipped_window_models_see_fixed_rate_windows_and_declare_their_look_ahe
     assert est.metadata["config"]["input_rate"] == rate and est.metadata["config"]["window"] == 100
     assert est.metadata["config"].get("derotate", False) is derotate
     assert est.tags.lookahead_seconds == pytest.approx(ahead_s) and est.tags.lookahead_for(285.714) == ahead_broad
+
+
+def test_shipped_gru_blends_the_derotated_averages_causally():
+    """docs/learned.md: the shipped GRU takes the derotated averages (--net derotate=1) and picks
+    their blend (--net blend=1); it looks at no future sample."""
+    est = get_estimator("gru", device="cpu")
+    cfg = est.metadata["config"]
+    assert cfg.get("derotate") is True and cfg.get("blend") is True and not cfg.get("skip", False)
+    assert est.tags.causal and est.tags.lookahead_samples == 0
