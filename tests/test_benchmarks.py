@@ -80,3 +80,19 @@ def test_estimators_page_speed_table_is_the_latest_bench(tmp_path):
     copy.write_text(f"before\n{SPEED_BLOCK[0]}\nold\n{SPEED_BLOCK[1]}\nafter\n")
     update_block(copy, SPEED_BLOCK, "new\ntable")
     assert copy.read_text() == f"before\n{SPEED_BLOCK[0]}\nnew\ntable\n{SPEED_BLOCK[1]}\nafter\n"
+
+
+def test_a_section_kept_from_an_earlier_partial_run_names_its_commit(tmp_path):
+    """`--only` keeps the other sections' last results: the page must not date them by the header."""
+    from benchmarks.__main__ import write_performance_md
+    env = {"imubench": "0.1.0", "git_commit": "new", "packages": {},
+           "machine": {"cpu": "cpu", "cores": 2, "python": "3", "platform": "p"}}
+    results = {"date": "D2", "environment": env, "benchmarks": {
+        "kept": {"title": "Kept", "tables": {}, "measured": {"date": "D1", "git_commit": "old"}},
+        "fresh": {"title": "Fresh", "tables": {}, "measured": {"date": "D2", "git_commit": "new"}}}}
+    page = tmp_path / "performance.md"
+    write_performance_md(results, page)
+    text = page.read_text()
+    assert "at commit new, D2" in text
+    kept, fresh = text.split("## Kept")[1].split("## Fresh")
+    assert "Measured at commit old, D1." in kept and "Measured at" not in fresh
