@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from ...core.jit import njit
+from ..classical._common import exp_half_step
 
 __all__ = ["AVERAGE_TAUS", "derotated_averages"]
 
@@ -32,16 +33,18 @@ AVERAGE_TAUS = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
 def _averages_kernel(acc, gyr, dt, taus, g, out):  # pragma: no cover - compiled
     """Advance ``g`` (K, 3) over acc, gyr (N, 3) and dt (N,); ``out`` (N, K, 3) gets every step."""
     n, k = acc.shape[0], taus.shape[0]
+    alpha = np.empty(k)
+    h_alpha = -1.0                      # the dt the weights were computed for (recomputed when it changes)
     for i in range(n):
         h = dt[i]
-        wx, wy, wz = gyr[i, 0] * h, gyr[i, 1] * h, gyr[i, 2] * h
-        angle = math.sqrt(wx * wx + wy * wy + wz * wz)
-        c = math.cos(0.5 * angle)
-        s = math.sin(0.5 * angle) / angle if angle > 1e-12 else 0.5
-        # Δ = (c, s·w); v' = Δ* ⊗ v ⊗ Δ = R(Δ)^T v
-        qx, qy, qz = -s * wx, -s * wy, -s * wz
+        if h != h_alpha:
+            for j in range(k):
+                alpha[j] = 1.0 - math.exp(-h / taus[j])
+            h_alpha = h
+        c, sx, sy, sz = exp_half_step(gyr[i, 0], gyr[i, 1], gyr[i, 2], h)
+        qx, qy, qz = -sx, -sy, -sz      # Δ* = (c, -s): v' = Δ* ⊗ v ⊗ Δ = R(Δ)^T v
         for j in range(k):
-            a = 1.0 - math.exp(-h / taus[j])
+            a = alpha[j]
             vx, vy, vz = g[j, 0], g[j, 1], g[j, 2]
             tx = 2.0 * (qy * vz - qz * vy)
             ty = 2.0 * (qz * vx - qx * vz)

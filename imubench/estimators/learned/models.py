@@ -27,6 +27,7 @@ from ...core.codehash import file_sha256
 from ...core.errors import UsageError
 from ...core.trial import Sensors
 from ..base import Estimator, EstimatorTags, Param
+from .averages import derotated_averages
 from .checkpoint import CheckpointError, load_checkpoint
 from .windows import (
     RESAMPLE_LOOKAHEAD,
@@ -321,7 +322,6 @@ def gru_advance(net: torch.nn.Module, acc: np.ndarray, gyr: np.ndarray, dt: np.n
     a pass over the training data per epoch). The averages do not depend on the weights."""
     if not getattr(net, "derotate", False):
         raise UsageError("--burn-in for the gru warms its derotated averages: it needs --net derotate=1")
-    from .averages import derotated_averages
     _, g = derotated_averages(acc, gyr, dt, net.taus, state[1])
     state[1][...] = g
 

@@ -26,6 +26,7 @@ from torch import nn
 
 from ...core.constants import NOMINAL_GRAVITY
 from . import tquat
+from .averages import AVERAGE_TAUS, derotated_averages
 from .declarations import learned_model
 
 __all__ = ["ModelA", "ModelB", "ModelC", "RiannGRU", "GatedCF", "WindowNet", "build_network", "GaussianNoise", "Mish",
@@ -327,7 +328,6 @@ class RiannGRU(nn.Module):
                              "derotate=1")
         if skip and blend:
             raise ValueError("gru: skip=1 and blend=1 are two different output layers; choose one")
-        from .averages import AVERAGE_TAUS
         self.hidden, self.layers, self.noise_std, self.dropout_p = hidden, layers, float(noise_std), dropout
         self.derotate, self.skip, self.blend = bool(derotate), bool(skip), bool(blend)
         self.taus = tuple(float(t) for t in (AVERAGE_TAUS if taus is None else taus)) if self.derotate else ()
@@ -366,7 +366,6 @@ class RiannGRU(nn.Module):
                   g0: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
         """Derotated averages (B, T, 3K) in ``acc``'s dtype and their last values (B, K, 3, float64),
         from ``g0`` (B, K, 3) or, None, from the first samples."""
-        from .averages import derotated_averages
         a, w, d = (x.detach().double().cpu().numpy() for x in (acc, gyr, dt))
         g = [None] * len(a) if g0 is None else g0.detach().double().cpu().numpy()
         feats, last = zip(*(derotated_averages(a[b], w[b], d[b], self.taus, g[b]) for b in range(len(a))), strict=True)

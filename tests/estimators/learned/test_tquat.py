@@ -58,3 +58,6 @@ def test_from_gravity_points_up_along_g_without_yaw(random_quats):
     back = Q.rotate(Q.conj(out), np.array([0.0, 0.0, 1.0]))
     np.testing.assert_allclose(back, up / np.linalg.norm(up, axis=1, keepdims=True), atol=1e-9)
     np.testing.assert_allclose(np.abs(np.sum(out * Q.remove_heading(q), axis=1)), 1.0, atol=1e-9)
+    # the same attitude as the numpy route: the shortest arc onto up (Q.tilt_from_acc), heading removed
+    ref = Q.remove_heading(Q.tilt_from_acc(up))
+    np.testing.assert_allclose(np.abs(np.sum(out * ref, axis=1)), 1.0, atol=1e-9)
