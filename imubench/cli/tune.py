@@ -9,7 +9,16 @@ from rich.table import Table
 
 from ..core.metrics import METRICS
 from ..report.terminal import print_table
-from .common import CATALOG, DATASET_OPTION, console, csv_list, err_console, plugin_option, user_errors
+from .common import (
+    CATALOG,
+    DATASET_OPTION,
+    console,
+    csv_list,
+    err_console,
+    exit_without_teardown,
+    plugin_option,
+    user_errors,
+)
 
 
 def _fixed_params(estimator: str, items: tuple[str, ...]) -> dict:
@@ -110,6 +119,9 @@ def tune_cmd(estimator, estimator_alias, datasets, grid, metric, set_, trials, d
     if results_path:
         Path(results_path).write_text(json.dumps(res.to_dict(), indent=1, default=str) + "\n")
         console.print(f"wrote the full grid to {results_path}")
+    from ..core.parallel import close_pools
+    close_pools()
+    exit_without_teardown()  # every file is written and closed, the grid threads are stopped
 
 
 def register(group: click.Group) -> None:

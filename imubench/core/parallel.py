@@ -11,7 +11,7 @@ import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
-__all__ = ["LANES", "THREADS_ENV", "grid_threads", "lane_chunks", "run_chunks"]
+__all__ = ["LANES", "THREADS_ENV", "close_pools", "grid_threads", "lane_chunks", "run_chunks"]
 
 #: settings per vector register in the lock-step loops (AVX2: 4 float64); chunks start on it
 LANES = 4
@@ -64,3 +64,10 @@ def run_chunks(fn: Callable[[int, int], None], n: int, lanes: int, threads: int 
         pool = _POOL[key] = ThreadPoolExecutor(max_workers=len(parts), thread_name_prefix="imubench-grid")
     for fut in [pool.submit(fn, lo, hi) for lo, hi in parts]:
         fut.result()
+
+
+def close_pools() -> None:
+    """Stop this process's idle grid threads (a command that ends without the interpreter's
+    teardown, :func:`imubench.cli.common.exit_without_teardown`, needs no thread left running)."""
+    for key in [k for k in _POOL if k[0] == os.getpid()]:
+        _POOL.pop(key).shutdown(wait=True)

@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import json
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -232,3 +234,41 @@ def test_the_tune_command_keeps_freed_grid_blocks(monkeypatch):
     without = CliRunner().invoke(main, args)
     strip = lambda out: [ln for ln in out.splitlines() if " s" not in ln]  # noqa: E731  (elapsed time)
     assert strip(with_tuning.output) == strip(without.output)
+
+
+def test_tune_from_the_command_line_ends_without_teardown_and_writes_everything(tmp_path):
+    """`imubench tune` stops its grid threads and ends with os._exit once every file is written
+    (the interpreter's teardown of numba, numpy and torch cost 0.2-0.4 s): a plugin's object whose
+    finaliser would run at teardown never runs, the saved files are complete, exit code 0."""
+    import subprocess
+    import sys
+
+    plugin = tmp_path / "probe_plugin.py"
+    plugin.write_text("class _Probe:\n    def __del__(self, _open=open):  # builtins may be gone at teardown\n"
+                      f"        _open({str(tmp_path / 'teardown')!r}, 'w').write('ran')\n_PROBE = _Probe()\n")
+    env = dict(os.environ, IMUBENCH_THREADS="2")
+    res = subprocess.run([str(Path(sys.executable).with_name("imubench")), "tune", "--plugin", str(plugin), "-e",
+                          "madgwick", "-d", "synthetic", "-t", "slow_rotation_50hz", "--grid", "beta=0.01:0.3:9",
+                          "--save", str(tmp_path / "p.json"), "--results", str(tmp_path / "r.json")],
+                         capture_output=True, text=True, env=env, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert "wrote the full grid to" in res.stdout
+    assert len(json.loads((tmp_path / "r.json").read_text())["settings"]) == 9
+    assert set(load_params(tmp_path / "p.json")) == {"madgwick@tagp", "madgwick@tagp-synthetic"}
+    assert not (tmp_path / "teardown").exists()
+
+
+def test_close_pools_stops_the_grid_threads():
+    import threading
+
+    from imubench.core.parallel import close_pools, run_chunks
+
+    seen = []
+    run_chunks(lambda lo, hi: seen.append((lo, hi)), 16, 4, threads=2)
+    assert sorted(seen) == [(0, 8), (8, 16)]
+    assert any(t.name.startswith("imubench-grid") for t in threading.enumerate())
+    close_pools()
+    assert not any(t.name.startswith("imubench-grid") for t in threading.enumerate())
+    run_chunks(lambda lo, hi: seen.append((lo, hi)), 16, 4, threads=2)  # a new pool when needed again
+    assert len(seen) == 4
+    close_pools()
