@@ -3,6 +3,7 @@ local BROAD and RepoIMU trials; 1 vs 2 worker processes, cold vs warm cache; lin
 from __future__ import annotations
 
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -97,9 +98,9 @@ def run(quick: bool = False) -> dict:
         datasets, trials, extra = "broad,repoimu", None, ["--data-root", str(root)]
     base = ["-e", ",".join(ests), "-d", datasets, *extra] + (["-t", trials] if trials else [])
     reps = 1 if quick else 5
+    pairs = 1 if quick else 3
     rows, scaling, warm_walls = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
-        results = {}
         # first, a run on a machine that never saw the data: no remembered hashes, no decoded trials
         env = user_env(IMUBENCH_HASH_MEMO=str(Path(tmp) / "first.memo"),
                        IMUBENCH_TRIAL_CACHE=str(Path(tmp) / "first-trials"), IMUBENCH_CACHE=str(Path(tmp) / "cache0"))
@@ -110,16 +111,28 @@ def run(quick: bool = False) -> dict:
                        IMUBENCH_TRIAL_CACHE=str(Path(tmp) / "trials"))
         remember_data(datasets, None if quick or root is None else str(root), env["IMUBENCH_HASH_MEMO"],
                       env["IMUBENCH_TRIAL_CACHE"])
-        for jobs in (1, 2):  # cold 1 and 2 workers back to back, so a background load hits both alike
-            env["IMUBENCH_CACHE"] = str(Path(tmp) / f"cache{jobs}")
-            results[jobs] = timed_run(base + ["-j", str(jobs), "--out", str(Path(tmp) / f"cold{jobs}")], env)
+        # cold 1 and 2 workers in alternation, `pairs` times (this host's speed drifts by tens of
+        # per cent within minutes: one pair measured the drift as often as the speed-up), medians
+        cold: dict[int, list[dict]] = {1: [], 2: []}
+        for i in range(pairs):
+            for jobs in (1, 2):
+                env["IMUBENCH_CACHE"] = str(Path(tmp) / f"cache{jobs}-{i}")
+                out = Path(tmp) / (f"cold{jobs}" if i == 0 else f"cold{jobs}-{i}")
+                r = timed_run(base + ["-j", str(jobs), "--out", str(out)], env)
+                r["job_s"] = float(pd.read_csv(out / "metrics.csv")["duration_s"].sum())
+                cold[jobs].append(r)
+        results = {jobs: {"wall_s": statistics.median(r["wall_s"] for r in runs),
+                          "job_s": statistics.median(r["job_s"] for r in runs),
+                          "peak_rss_mib": max(r["peak_rss_mib"] for r in runs)} for jobs, runs in cold.items()}
+        pair_ratios = [a["wall_s"] / b["wall_s"] for a, b in zip(cold[1], cold[2], strict=True)]
         for i in range(reps):  # warm: the same run again, 2 workers (none is started: every job is cached)
             warm_walls.append(timed_run(base + ["-j", "2", "--out", str(Path(tmp) / f"warm{i}")], env))
         rows.append({"workers": "1, first run", "cold wall (s)": first["wall_s"],
                      "peak RSS cold (MiB)": first["peak_rss_mib"]})
         for jobs in (1, 2):
-            cold = results[jobs]
-            rows.append({"workers": jobs, "cold wall (s)": cold["wall_s"], "peak RSS cold (MiB)": cold["peak_rss_mib"]})
+            rows.append({"workers": jobs, "cold wall (s)": results[jobs]["wall_s"],
+                         "peak RSS cold (MiB)": results[jobs]["peak_rss_mib"],
+                         "estimate() s, sum over jobs": round(results[jobs]["job_s"], 2)})
         speedup = results[1]["wall_s"] / results[2]["wall_s"]
         warm_s = sorted(w["wall_s"] for w in warm_walls)
         warm_median = warm_s[len(warm_s) // 2]
@@ -145,7 +158,10 @@ def run(quick: bool = False) -> dict:
             r["wall / (1x wall)"] = round(r["wall (s)"] / scaling[0]["wall (s)"], 2)
     print(f"warm re-run: {warm_median:.3f} s wall (median of {reps}; min {warm_s[0]:.3f} s)", flush=True)
     print(f"cold, 2 workers against 1: {speedup:.2f}x ({results[1]['wall_s']:.2f} s / "
-          f"{results[2]['wall_s']:.2f} s)", flush=True)
+          f"{results[2]['wall_s']:.2f} s, medians of {pairs}; pairs {', '.join(f'{x:.2f}' for x in pair_ratios)})",
+          flush=True)
+    slowdown = results[2]["job_s"] / results[1]["job_s"]
+    serial = results[1]["wall_s"] - results[1]["job_s"]
     return {
         "title": "End to end: imubench run over the local datasets",
         "description": (f"`imubench run -e {','.join(ests)} -d {datasets}` in a subprocess (numba kernels already "
@@ -157,7 +173,18 @@ def run(quick: bool = False) -> dict:
         "estimators": ests, "datasets": datasets,
         "speedup_2_workers": round(speedup, 2), "warm_wall_s": warm_median,
         "tables": {"Wall time and memory": rows, "Scaling (2 workers, trials repeated)": scaling},
-        "notes": [f"speed-up with 2 workers (cold): {speedup:.2f}x (target >= 1.8x)",
+        "notes": [f"speed-up with 2 workers (cold): {speedup:.2f}x (target >= 1.8x), the medians of {pairs} runs each "
+                  f"in alternation (the pairs' own ratios: {', '.join(f'{x:.2f}' for x in pair_ratios)})",
+                  f"what bounds it, measured in the same runs: the jobs' estimate() calls (column 'estimate() s, "
+                  f"sum over jobs') took {results[1]['job_s']:.2f} s in one worker and {results[2]['job_s']:.2f} s "
+                  f"summed over two workers running at once, {slowdown:.2f}x as much (each worker loads numba and "
+                  f"every kernel from its cache inside its first jobs, and the two processes share the machine's "
+                  f"caches and memory bandwidth, on a shared host its cores too), so the jobs alone, split "
+                  f"perfectly, cannot run faster than 2 / {slowdown:.2f} = {2 / slowdown:.2f}x; "
+                  f"around them, {serial:.2f} s of the 1-worker wall time is not inside a job's estimate() "
+                  "(interpreter and imports, planning, a worker's start-up with numba and its kernels' cache "
+                  "loads, trial loading, metrics, cache writes, tables, boxplots), of which the parent's part "
+                  "does not shrink with more workers",
                   f"warm re-run: {warm_median:.2f} s, median of {reps} (target < 1.0 s)",
                   f"warm metrics.csv identical to the cold run's (but the `cached` column): {identical}",
                   f"peak RSS: {max(r['peak_rss_mib'] for r in results.values()):.0f} MiB (target < 2048 MiB)",
@@ -173,12 +200,5 @@ def run(quick: bool = False) -> dict:
                   "cell's markup is parsed once (report/terminal.py): printing this suite's two tables at 80 "
                   "columns went from 0.38 to 0.21 s (measured apart, 2026-12-23), byte-identical output at 60 to "
                   "200 columns, with and without colour",
-                  "what bounds the 2-worker speed-up: by Amdahl's law (1 worker = S + P, 2 workers = S + P/2) "
-                  f"the part that does not shrink is S = 2 x {results[2]['wall_s']:.2f} - "
-                  f"{results[1]['wall_s']:.2f} = {2 * results[2]['wall_s'] - results[1]['wall_s']:.2f} s: the "
-                  "parent's serial part (interpreter and imports, planning, then the tables, boxplots and "
-                  "run-directory files), each worker's start-up (a spawned interpreter, imports, numba's start-up "
-                  "and its kernels' cache loads), and what two processes at once lose on the machine's cores "
-                  "(the machine benchmark measures that alone), while the jobs halve; on a warm re-run, "
-                  "importing numpy, pandas and pyarrow is most of the time"],
+                  "on a warm re-run, importing numpy, pandas and pyarrow is most of the time"],
     }
