@@ -69,7 +69,7 @@ def main() -> None:
     gru = _existing(GRU_RUNS)
     plot_learning_curves(gru, IMG / "learning_curves_gru.png", points={"shipped gru.pt": shipped_weights("gru")},
                          title="RIANN-style GRU: validation error against training samples seen",
-                         xlabel="training samples seen")
+                         xlabel="training samples seen", log_y=True)  # 0.7 to 20 deg
     print("wrote", IMG / "learning_curves_gru.png", "from", ", ".join(p.name for p in gru.values()))
 
 

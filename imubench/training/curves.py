@@ -46,9 +46,10 @@ def checkpoint_point(path: str | os.PathLike) -> tuple[int, float]:
 
 def plot_learning_curves(curves: dict[str, str | os.PathLike], out: str | os.PathLike,
                          points: dict[str, str | os.PathLike] | None = None, title: str = "",
-                         xlabel: str = "training examples seen (windows; GRU: samples)") -> Path:
-    """Plot validation error against examples seen on a log x axis: one line per ``log.csv`` in
-    ``curves`` (label -> path), one marker per checkpoint in ``points``; writes ``out`` (PNG)."""
+                         xlabel: str = "training examples seen (windows; GRU: samples)", log_y: bool = False) -> Path:
+    """Plot validation error against examples seen on a log x axis (and a log y axis with
+    ``log_y``, for curves that span more than a decade): one line per ``log.csv`` in ``curves``
+    (label -> path), one marker per checkpoint in ``points``; writes ``out`` (PNG)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -62,6 +63,8 @@ def plot_learning_curves(curves: dict[str, str | os.PathLike], out: str | os.Pat
         ax.plot([x], [y], "k*", ms=10)
         ax.annotate(label, (x, y), textcoords="offset points", xytext=(6, 4), fontsize=8)
     ax.set_xscale("log")
+    if log_y:
+        ax.set_yscale("log")
     ax.set_xlabel(xlabel)
     ax.set_ylabel("validation inclination RMSE (deg, mean of trials)")
     ax.grid(True, which="both", alpha=0.3)

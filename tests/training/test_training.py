@@ -306,6 +306,9 @@ def test_learning_curves_from_logs_and_checkpoints(tmp_path):
     png = plot_learning_curves({"run": tmp_path / "curve" / "log.csv"}, tmp_path / "img" / "c.png",
                                points={"best": res["best"]})
     assert png.stat().st_size > 1000
+    log_png = plot_learning_curves({"run": tmp_path / "curve" / "log.csv"}, tmp_path / "img" / "log.png",
+                                   points={"best": res["best"]}, log_y=True)
+    assert log_png.read_bytes() != png.read_bytes()  # another y axis
 
 
 def test_rotation_augmentation_is_a_turned_virtual_sensor():
