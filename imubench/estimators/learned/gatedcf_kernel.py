@@ -54,11 +54,14 @@ def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, cfg, acc_s
                 q, a_lp, h, bias, g_lp, s_lp, t_rest, t_mem):  # pragma: no cover - compiled
     """Run the filter over (N, 3) acc m/s², gyr rad/s, dt (N,) s from state
     ``(q, a_lp, h, bias, g_lp, s_lp, t_rest, t_mem)`` (modified in place; ``t_rest``, ``t_mem``
-    1-element arrays). ``cfg`` = ``[tau_acc, max_rate, max_bias, max_ki, tau_rest, rest_gyr,
-    rest_acc, rest_time, rest_memory, bias_forget]``.
+    1-element arrays; ``a_lp`` (3,), or (12,) = outputs y[k-1], y[k-2] and inputs x[k-1], x[k-2]
+    of the second-order low-pass when ``lp_order`` is 2). ``cfg`` = ``[tau_acc, max_rate,
+    max_bias, max_ki, tau_rest, rest_gyr, rest_acc, rest_time, rest_memory, bias_forget, lp_order]``.
     Returns (N, 4) sensor -> earth quaternions (heading not yet removed)."""
     tau_acc, max_rate, max_bias, max_ki, tau_rest = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4]
     rest_gyr, rest_acc, rest_time, rest_memory, bias_forget = cfg[5], cfg[6], cfg[7], cfg[8], cfg[9]
+    second = cfg[10] == 2.0
+    sqrt2 = math.sqrt(2.0)
     n = acc.shape[0]
     H = h.shape[0]
     n_in = w_ih.shape[1]
@@ -73,6 +76,7 @@ def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, cfg, acc_s
     a_e = np.empty(3)
     v = np.empty(3)
     es = np.empty(3)
+    y = np.empty(3)
     for k in range(n):
         d = dt[k]
         _exp_rotvec((gyr[k, 0] - bias[0]) * d, (gyr[k, 1] - bias[1]) * d, (gyr[k, 2] - bias[2]) * d, dq)
@@ -81,11 +85,25 @@ def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, cfg, acc_s
         for i in range(4):
             q[i] = tmp[i] / nq
         _rotate(q, acc[k], a_e)
-        beta = 1.0 - math.exp(-d / tau_acc)
-        for i in range(3):
-            a_lp[i] += beta * (a_e[i] - a_lp[i])
-        nl = max(math.sqrt(a_lp[0] ** 2 + a_lp[1] ** 2 + a_lp[2] ** 2), 1e-9)
-        ux, uy, uz = a_lp[0] / nl, a_lp[1] / nl, a_lp[2] / nl
+        if second:  # Butterworth, direct form I (networks._butter2)
+            kt = math.tan(d / (sqrt2 * tau_acc))
+            k2 = kt * kt
+            norm = 1.0 / (1.0 + sqrt2 * kt + k2)
+            b0, a1, a2 = k2 * norm, 2.0 * (k2 - 1.0) * norm, (1.0 - sqrt2 * kt + k2) * norm
+            for i in range(3):
+                y[i] = b0 * (a_e[i] + 2.0 * a_lp[6 + i] + a_lp[9 + i]) - a1 * a_lp[i] - a2 * a_lp[3 + i]
+            for i in range(3):
+                a_lp[9 + i] = a_lp[6 + i]
+                a_lp[6 + i] = a_e[i]
+                a_lp[3 + i] = a_lp[i]
+                a_lp[i] = y[i]
+        else:
+            beta = 1.0 - math.exp(-d / tau_acc)
+            for i in range(3):
+                a_lp[i] += beta * (a_e[i] - a_lp[i])
+                y[i] = a_lp[i]
+        nl = max(math.sqrt(y[0] ** 2 + y[1] ** 2 + y[2] ** 2), 1e-9)
+        ux, uy, uz = y[0] / nl, y[1] / nl, y[2] / nl
         # error rotation vector: axis u × e_z = (uy, -ux, 0), |axis| = sin θ
         sin_t = math.sqrt(uy * uy + ux * ux)
         f = math.atan2(sin_t, uz) / max(sin_t, 1e-12)
@@ -102,7 +120,7 @@ def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, cfg, acc_s
         t_rest[0] = t_rest[0] + d if (dev_g < rest_gyr and dev_a < rest_acc) else 0.0
         rest = 1.0 if t_rest[0] >= rest_time else 0.0
         na = math.sqrt(acc[k, 0] ** 2 + acc[k, 1] ** 2 + acc[k, 2] ** 2)
-        dev = math.sqrt((a_e[0] - a_lp[0]) ** 2 + (a_e[1] - a_lp[1]) ** 2 + (a_e[2] - a_lp[2]) ** 2)
+        dev = math.sqrt((a_e[0] - y[0]) ** 2 + (a_e[1] - y[1]) ** 2 + (a_e[2] - y[2]) ** 2)
         for i in range(3):
             x[i] = acc[k, i] * acc_scale
             x[3 + i] = gyr[k, i]
@@ -151,9 +169,12 @@ def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, cfg, acc_s
         nq = math.sqrt(tmp[0] ** 2 + tmp[1] ** 2 + tmp[2] ** 2 + tmp[3] ** 2)
         for i in range(4):
             q[i] = tmp[i] / nq
-        for i in range(3):
-            v[i] = a_lp[i]
-        _rotate(dq, v, a_lp)
+        for j in range(0, a_lp.shape[0], 3):  # every stored vector of the low-pass, into the new frame
+            for i in range(3):
+                v[i] = a_lp[j + i]
+            _rotate(dq, v, es)
+            for i in range(3):
+                a_lp[j + i] = es[i]
         for i in range(4):
             out[k, i] = q[i]
     return out

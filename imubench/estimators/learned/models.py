@@ -335,7 +335,7 @@ def gatedcf_advance(net: torch.nn.Module, acc: np.ndarray, gyr: np.ndarray, dt: 
     from .networks import NORMALISATION
     sd = {k: v.detach().cpu().double().numpy() for k, v in net.state_dict().items()}
     cfg = np.array([net.tau_acc, net.max_rate, net.max_bias, net.max_ki, net.tau_rest, net.rest_gyr, net.rest_acc,
-                    net.rest_time, net.rest_memory, net.bias_forget])
+                    net.rest_time, net.rest_memory, net.bias_forget, net.lp_order])
     return gatedcf_run(np.ascontiguousarray(acc, dtype=np.float64), np.ascontiguousarray(gyr, dtype=np.float64),
                        np.ascontiguousarray(dt, dtype=np.float64), sd["cell.weight_ih"], sd["cell.weight_hh"],
                        sd["cell.bias_ih"], sd["cell.bias_hh"], sd["head.weight"], sd["head.bias"], cfg,

@@ -18,6 +18,7 @@ architecture; the defaults are the authors' code values.
 """
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import numpy as np
@@ -419,6 +420,16 @@ def _rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     return v + w * t + torch.linalg.cross(u, t)
 
 
+def _butter2(d: torch.Tensor, tau: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(b0, a1, a2)`` of the second-order Butterworth low-pass with cut-off ``√2/(2π·tau)`` Hz
+    for sample period ``d`` (s), bilinear transform with prewarping (``scipy.signal.butter(2, fc,
+    fs=1/d)``; ``b1 = 2·b0``, ``b2 = b0``, ``a0 = 1``)."""
+    k = torch.tan(d / (math.sqrt(2.0) * tau))  # tan(π·fc·d)
+    k2 = k * k
+    norm = 1.0 / (1.0 + math.sqrt(2.0) * k + k2)
+    return k2 * norm, 2.0 * (k2 - 1.0) * norm, (1.0 - math.sqrt(2.0) * k + k2) * norm
+
+
 class GatedCF(nn.Module):
     """GRU-gated complementary filter with rest and motion gyroscope-bias estimation (imubench's own
     design, not from the paper).
@@ -430,7 +441,10 @@ class GatedCF(nn.Module):
     sample. Per sample (``q`` sensor -> earth, ``dt`` s):
 
     1. ``q ← q ⊗ exp((gyr - b)·dt/2)``; ``a_e = q ⊗ acc ⊗ q*`` (m/s², earth frame);
-    2. ``a_lp ← a_lp + β(a_e - a_lp)``, ``β = 1 - exp(-dt/tau_acc)``; ``u = a_lp/|a_lp|``;
+    2. ``a_lp ← a_lp + β(a_e - a_lp)``, ``β = 1 - exp(-dt/tau_acc)`` (``lp_order=1``), or with
+       ``lp_order=2`` the second-order Butterworth low-pass that VQF uses for the same signal
+       (cut-off ``√2/(2π·tau_acc)`` Hz, bilinear transform with prewarping at each sample's ``dt``,
+       direct form I: its past inputs and outputs are the state); ``u = a_lp/|a_lp|``;
        ``e`` = rotation vector (rad, horizontal, earth frame) that turns ``u`` onto up;
     3. rest detector (VQF's rule and thresholds): ``g_lp``, ``s_lp`` = gyr, acc low-passed with
        ``tau_rest``; at rest when ``|gyr - g_lp| < rest_gyr`` and ``|acc - s_lp| < rest_acc`` have
@@ -442,12 +456,15 @@ class GatedCF(nn.Module):
        (s) is the rest time seen so far, capped at ``rest_memory`` and forgotten in motion with
        time constant ``bias_forget`` (so the first rest averages quickly, like a Kalman update with
        a large initial variance, and later rests average over ``rest_memory``);
-    6. rotate ``q`` (and ``a_lp``) in the earth frame by ``(1 - exp(-r·dt))·e``.
+    6. rotate ``q`` (and ``a_lp``, with ``lp_order=2`` every past input and output) in the earth
+       frame by ``(1 - exp(-r·dt))·e``.
 
-    The first sample sets ``q`` from the accelerometer (shortest arc) and ``a_lp = |acc|·up``.
+    The first sample sets ``q`` from the accelerometer (shortest arc) and ``a_lp = |acc|·up`` (with
+    ``lp_order=2`` the filter's whole past, its steady state for that input).
     Untrained (``r ≈ 1.3/s``, ``k_r ≈ 0.95``, ``k_i ≈ 0``) it is a complementary filter with rest
     bias estimation. Inputs and outputs as :class:`RiannGRU` (causal, stateful; state
-    ``(q, a_lp, h, b, g_lp, s_lp, t_rest, T)``). Training runs a Python loop over samples; inference
+    ``(q, a_lp, h, b, g_lp, s_lp, t_rest, T)``; ``a_lp`` (B, 3), or (B, 12) = the last two outputs
+    and the last two inputs with ``lp_order=2``). Training runs a Python loop over samples; inference
     uses the numba kernel in :mod:`.gatedcf_kernel`, which computes the same recursion.
     """
 
@@ -456,8 +473,12 @@ class GatedCF(nn.Module):
 
     def __init__(self, hidden: int = 32, tau_acc: float = 3.0, max_rate: float = 5.0, max_bias: float = 0.1,
                  max_ki: float = 0.05, tau_rest: float = 0.5, rest_gyr: float = 0.035, rest_acc: float = 0.5,
-                 rest_time: float = 1.5, rest_memory: float = 10.0, bias_forget: float = 100.0):
+                 rest_time: float = 1.5, rest_memory: float = 10.0, bias_forget: float = 100.0,
+                 lp_order: int = 1):
         super().__init__()
+        if isinstance(lp_order, bool) or lp_order not in (1, 2):
+            raise ValueError(f"grucf: lp_order must be 1 or 2, got {lp_order!r}")
+        self.lp_order = int(lp_order)
         self.hidden, self.tau_acc = hidden, float(tau_acc)
         self.max_rate, self.max_bias = float(max_rate), float(max_bias)
         self.max_ki, self.tau_rest, self.rest_gyr = float(max_ki), float(tau_rest), float(rest_gyr)
@@ -471,7 +492,8 @@ class GatedCF(nn.Module):
 
     def config(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in ("hidden", "tau_acc", "max_rate", "max_bias", "max_ki", "tau_rest",
-                                              "rest_gyr", "rest_acc", "rest_time", "rest_memory", "bias_forget")}
+                                              "rest_gyr", "rest_acc", "rest_time", "rest_memory", "bias_forget",
+                                              "lp_order")}
 
     def initial_state(self, acc0: torch.Tensor, q0: torch.Tensor | None = None):
         """State before the first sample: attitude from its accelerometer reading ``acc0`` (B, 3)
@@ -487,6 +509,8 @@ class GatedCF(nn.Module):
         else:
             q = tquat.normalize(q0)
             a_lp = up * NOMINAL_GRAVITY
+        if self.lp_order == 2:  # outputs y[k-1], y[k-2], inputs x[k-1], x[k-2]: the steady state
+            a_lp = a_lp.repeat(1, 4)
         zeros = acc0.new_zeros(acc0.shape[0], 3)
         return (q, a_lp, acc0.new_zeros(acc0.shape[0], self.hidden), zeros, zeros.clone(), acc0.clone(),
                 acc0.new_zeros(acc0.shape[0], 1), acc0.new_zeros(acc0.shape[0], 1))
@@ -504,8 +528,15 @@ class GatedCF(nn.Module):
             a, w, d = acc[:, k], gyr[:, k], dt[:, k:k + 1]
             q = tquat.normalize(tquat.mul(q, _exp_rotvec((w - bias) * d)))
             a_e = _rotate(q, a)
-            a_lp = a_lp + (1.0 - torch.exp(-d / self.tau_acc)) * (a_e - a_lp)
-            u = a_lp / a_lp.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+            if self.lp_order == 1:
+                a_lp = a_lp + (1.0 - torch.exp(-d / self.tau_acc)) * (a_e - a_lp)
+                y = a_lp
+            else:
+                y1, y2, x1, x2 = a_lp[:, 0:3], a_lp[:, 3:6], a_lp[:, 6:9], a_lp[:, 9:12]
+                b0, a1, a2 = _butter2(d, self.tau_acc)
+                y = b0 * (a_e + 2.0 * x1 + x2) - a1 * y1 - a2 * y2
+                a_lp = torch.cat([y, y1, a_e, x1], dim=-1)
+            u = y / y.norm(dim=-1, keepdim=True).clamp_min(1e-9)
             axis = torch.linalg.cross(u, up)                                  # |axis| = sin θ
             sin_t = axis.norm(dim=-1, keepdim=True)
             err = axis * (torch.atan2(sin_t, u[:, 2:3]) / sin_t.clamp_min(1e-12))
@@ -518,7 +549,7 @@ class GatedCF(nn.Module):
             t_rest = torch.where(still, t_rest + d, torch.zeros_like(t_rest))
             rest = (t_rest >= self.rest_time).to(acc.dtype)
             x = torch.cat([a * s_acc, w, d * s_dt, u, a.norm(dim=-1, keepdim=True) * s_acc - 1.0,
-                           (a_e - a_lp).norm(dim=-1, keepdim=True) * s_acc, dev_g, dev_a * s_acc, rest], dim=-1)
+                           (a_e - y).norm(dim=-1, keepdim=True) * s_acc, dev_g, dev_a * s_acc, rest], dim=-1)
             h = self.cell(x, h)
             out = self.head(h)
             rate = self.max_rate * torch.sigmoid(out[:, :1])
@@ -530,7 +561,10 @@ class GatedCF(nn.Module):
             bias = bias.clamp(-self.max_bias, self.max_bias)
             corr = _exp_rotvec(err * (1.0 - torch.exp(-rate * d)))
             q = tquat.normalize(tquat.mul(corr, q))
-            a_lp = _rotate(corr, a_lp)
+            if self.lp_order == 1:
+                a_lp = _rotate(corr, a_lp)
+            else:
+                a_lp = _rotate(corr.unsqueeze(1), a_lp.view(-1, 4, 3)).reshape(-1, 12)
             outs.append(q)
         qs = torch.stack(outs, dim=1)
         return tquat.normalize(tquat.remove_heading(qs)), (q, a_lp, h, bias, g_lp, s_lp, t_rest, t_mem)

@@ -173,11 +173,12 @@ def test_unknown_architecture():
         build_network("modeld")
 
 
-def test_gatedcf_numba_kernel_equals_torch(tiny, moving_trial):
+@pytest.mark.parametrize("lp_order", [1, 2])
+def test_gatedcf_numba_kernel_equals_torch(tiny, moving_trial, lp_order):
     from imubench.core.metrics import evaluate
     from imubench.estimators.learned.models import GatedCFEstimator
     torch.manual_seed(2)
-    net = build_network("grucf", **tiny["grucf"])
+    net = build_network("grucf", **tiny["grucf"], lp_order=lp_order)
     with torch.no_grad():
         net.head.weight.normal_(0, 0.5)   # make the gate and bias actually vary
     d = torch.tensor(moving_trial.sensors().dt)[None]
@@ -188,9 +189,10 @@ def test_gatedcf_numba_kernel_equals_torch(tiny, moving_trial):
     assert evaluate(moving_trial, q)["inclination"] < 20.0  # a complementary filter, even untrained
 
 
-def test_gatedcf_streaming_equals_full(tiny):
+@pytest.mark.parametrize("lp_order", [1, 2])
+def test_gatedcf_streaming_equals_full(tiny, lp_order):
     torch.manual_seed(3)
-    net = build_network("grucf", **tiny["grucf"]).double()
+    net = build_network("grucf", **tiny["grucf"], lp_order=lp_order).double()
     acc, gyr, _ = _window_batch(b=2, n=20)
     acc, gyr = acc.double(), gyr.double()
     dt = torch.full((2, 20), 0.01, dtype=torch.float64)
@@ -199,6 +201,50 @@ def test_gatedcf_streaming_equals_full(tiny):
         a, st = net(acc[:, :7], gyr[:, :7], dt[:, :7])
         b, _ = net(acc[:, 7:], gyr[:, 7:], dt[:, 7:], st)
     torch.testing.assert_close(torch.cat([a, b], dim=1), full, rtol=0, atol=1e-12)
+
+
+def test_gatedcf_second_order_low_pass_is_scipys_butterworth():
+    """lp_order=2: with the correction closed (max_rate ~ 0) and no rotation, the filter state holds
+    scipy's second-order Butterworth output (cut-off sqrt(2)/(2 pi tau_acc)) of the earth-frame
+    accelerometer, from its steady state; torch and the numba kernel alike. Its coefficients are
+    scipy.signal.butter's at any dt."""
+    from scipy.signal import butter, lfilter, lfilter_zi
+
+    from imubench.estimators.learned.models import gatedcf_advance
+    from imubench.estimators.learned.networks import _butter2
+
+    for dt, tau in ((0.01, 3.0), (1 / 286.0, 0.7), (0.05, 10.0)):
+        b, a = butter(2, np.sqrt(2) / (2 * np.pi * tau), fs=1 / dt)
+        b0, a1, a2 = (float(x) for x in _butter2(torch.tensor(dt, dtype=torch.float64), tau))
+        np.testing.assert_allclose([b0, 2 * b0, b0, a1, a2], [b[0], b[1], b[2], a[1], a[2]], rtol=1e-12)
+    rng = np.random.default_rng(4)
+    n, dt, tau = 400, 0.01, 0.5
+    acc = np.array([0.0, 0.0, 9.81]) + rng.normal(scale=2.0, size=(n, 3))
+    acc[0] = [0.0, 0.0, 9.81]
+    gyr = np.zeros((n, 3))
+    net = build_network("grucf", hidden=4, lp_order=2, tau_acc=tau, max_rate=1e-12, max_ki=1e-12).double()
+    with torch.no_grad():
+        net.head.bias[1] = -50.0  # no rest update of the bias
+        _, st = net(torch.tensor(acc)[None], torch.tensor(gyr)[None], torch.full((1, n), dt, dtype=torch.float64))
+    b, a = butter(2, np.sqrt(2) / (2 * np.pi * tau), fs=1 / dt)
+    y = lfilter(b, a, acc, axis=0, zi=lfilter_zi(b, a)[:, None] * acc[0][None])[0]
+    np.testing.assert_allclose(st[1][0, 0:3].numpy(), y[-1], atol=1e-9)
+    np.testing.assert_allclose(st[1][0, 3:6].numpy(), y[-2], atol=1e-9)
+    np.testing.assert_allclose(st[1][0, 6:9].numpy(), acc[-1], atol=1e-9)
+    with torch.no_grad():
+        state = [x[0].double().numpy().copy() for x in net.initial_state(torch.tensor(acc[:1]))]
+    assert state[1].shape == (12,)
+    gatedcf_advance(net, acc, gyr, np.full(n, dt), state)
+    np.testing.assert_allclose(state[1][0:3], y[-1], atol=1e-9)
+    assert np.abs(y[-1] - acc[-1]).max() > 0.1  # it did filter
+
+
+def test_gatedcf_lp_order_is_checked_and_kept_in_the_config():
+    assert build_network("grucf", hidden=4).config()["lp_order"] == 1
+    assert build_network("grucf", hidden=4, lp_order=2).config()["lp_order"] == 2
+    for bad in (3, 0, True, "2"):
+        with pytest.raises(ValueError, match="lp_order must be 1 or 2"):
+            build_network("grucf", hidden=4, lp_order=bad)
 
 
 def test_gatedcf_rest_bias_estimation_finds_gyro_bias():
