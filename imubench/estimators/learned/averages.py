@@ -13,6 +13,11 @@ acceleration that averages to zero over ``τ_j`` averages out and gravity remain
 gyroscope's drift over about ``τ_j`` (a complementary filter's gravity estimate with gain
 ``1/τ_j``, one per time constant, no learning). These are the derotated input of the GRU
 (``--net derotate=1``); the recursion is exact for any ``dt`` and runs in float64.
+
+``order=2`` replaces each exponential average by the second-order Butterworth low-pass that VQF
+uses for its accelerometer (cut-off ``√2/(2π·τ_j)`` Hz, bilinear transform with prewarping at
+each sample's ``dt``, direct form I): its last two inputs and outputs are the state, and all four
+are turned into each new sample's frame the same way (``--net avg_order=2``).
 """
 from __future__ import annotations
 
@@ -60,12 +65,61 @@ def _averages_kernel(acc, gyr, dt, taus, g, out):  # pragma: no cover - compiled
             out[i, j, 2] = g[j, 2]
 
 
+@njit(fastmath=False)
+def _turn(c, qx, qy, qz, g, j, o):  # pragma: no cover - compiled
+    """``g[j, o:o+3] ← Δ* ⊗ g[j, o:o+3] ⊗ Δ`` for ``Δ* = (c, qx, qy, qz)``."""
+    vx, vy, vz = g[j, o], g[j, o + 1], g[j, o + 2]
+    tx = 2.0 * (qy * vz - qz * vy)
+    ty = 2.0 * (qz * vx - qx * vz)
+    tz = 2.0 * (qx * vy - qy * vx)
+    g[j, o] = vx + c * tx + (qy * tz - qz * ty)
+    g[j, o + 1] = vy + c * ty + (qz * tx - qx * tz)
+    g[j, o + 2] = vz + c * tz + (qx * ty - qy * tx)
+
+
+@njit(fastmath=False)
+def _butterworth_kernel(acc, gyr, dt, taus, g, out):  # pragma: no cover - compiled
+    """As :func:`_averages_kernel` with second-order Butterworth low-passes: ``g`` (K, 12) = outputs
+    y[k-1], y[k-2] and inputs x[k-1], x[k-2] per time constant, in the previous sample's frame."""
+    n, k = acc.shape[0], taus.shape[0]
+    b0 = np.empty(k)
+    a1 = np.empty(k)
+    a2 = np.empty(k)
+    sqrt2 = math.sqrt(2.0)
+    h_coef = -1.0
+    for i in range(n):
+        h = dt[i]
+        if h != h_coef:
+            for j in range(k):
+                kt = math.tan(h / (sqrt2 * taus[j]))  # tan(π·fc·dt), fc = √2/(2π·τ)
+                k2 = kt * kt
+                norm = 1.0 / (1.0 + sqrt2 * kt + k2)
+                b0[j], a1[j], a2[j] = k2 * norm, 2.0 * (k2 - 1.0) * norm, (1.0 - sqrt2 * kt + k2) * norm
+            h_coef = h
+        c, sx, sy, sz = exp_half_step(gyr[i, 0], gyr[i, 1], gyr[i, 2], h)
+        for j in range(k):
+            for o in range(0, 12, 3):
+                _turn(c, -sx, -sy, -sz, g, j, o)
+            for m in range(3):
+                y = (b0[j] * (acc[i, m] + 2.0 * g[j, 6 + m] + g[j, 9 + m]) - a1[j] * g[j, m]
+                     - a2[j] * g[j, 3 + m])
+                g[j, 9 + m] = g[j, 6 + m]
+                g[j, 6 + m] = acc[i, m]
+                g[j, 3 + m] = g[j, m]
+                g[j, m] = y
+                out[i, j, m] = y
+
+
 def derotated_averages(acc: np.ndarray, gyr: np.ndarray, dt: np.ndarray | float, taus=AVERAGE_TAUS,
-                       state: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """acc (N, 3) m/s², gyr (N, 3) rad/s, dt (N,) or scalar s -> ``(averages (N, K, 3) m/s², state
-    (K, 3))``, sensor frame of each sample, one row per time constant in ``taus`` (s). ``state`` is
-    the averages at the sample before ``acc[0]`` (None: ``acc[0]`` starts a trial, every average is
+                       state: np.ndarray | None = None, order: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """acc (N, 3) m/s², gyr (N, 3) rad/s, dt (N,) or scalar s -> ``(averages (N, K, 3) m/s², state)``,
+    sensor frame of each sample, one row per time constant in ``taus`` (s); ``order`` 1
+    (exponential averages, state (K, 3)) or 2 (Butterworth low-passes, state (K, 12): the last two
+    outputs, then the last two inputs). ``state`` is the state at the sample before ``acc[0]``
+    (None: ``acc[0]`` starts a trial, every average, and with ``order=2`` its whole past, is
     ``acc[0]`` there); the returned one continues, so feeding a trial in pieces equals feeding it at once."""
+    if isinstance(order, bool) or order not in (1, 2):
+        raise ValueError(f"order must be 1 or 2, got {order!r}")
     acc = np.ascontiguousarray(acc, dtype=np.float64)
     gyr = np.ascontiguousarray(gyr, dtype=np.float64)
     n = len(acc)
@@ -80,9 +134,12 @@ def derotated_averages(acc: np.ndarray, gyr: np.ndarray, dt: np.ndarray | float,
     if state is None:                      # a trial's first sample: no interval before it
         g = np.repeat(acc[:1], len(taus), axis=0) if n else np.zeros((len(taus), 3))
         out[:1] = g
+        if order == 2:                     # its past: the steady state for acc[0]
+            g = np.tile(g, (1, 4))
         first = 1
     else:
-        g = np.array(state, dtype=np.float64).reshape(len(taus), 3)
+        g = np.array(state, dtype=np.float64).reshape(len(taus), 3 if order == 1 else 12)
     if n > first:
-        _averages_kernel(acc[first:], gyr[first:], dt[first:], taus, g, out[first:])
+        kernel = _averages_kernel if order == 1 else _butterworth_kernel
+        kernel(acc[first:], gyr[first:], dt[first:], taus, g, out[first:])
     return out, g

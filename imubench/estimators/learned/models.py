@@ -322,7 +322,7 @@ def gru_advance(net: torch.nn.Module, acc: np.ndarray, gyr: np.ndarray, dt: np.n
     a pass over the training data per epoch). The averages do not depend on the weights."""
     if not getattr(net, "derotate", False):
         raise UsageError("--burn-in for the gru warms its derotated averages: it needs --net derotate=1")
-    _, g = derotated_averages(acc, gyr, dt, net.taus, state[1])
+    _, g = derotated_averages(acc, gyr, dt, net.taus, state[1], order=net.avg_order)
     state[1][...] = g
 
 

@@ -313,14 +313,23 @@ class RiannGRU(nn.Module):
     With ``blend`` (needs ``derotate``) the output layer gives, per step, softmax weights of the K
     averages and a correction vector (zero at initialisation): the estimate is the yaw-free attitude
     whose up direction is the weighted average plus the correction (:func:`~.tquat.from_gravity`):
-    a complementary filter whose time constant the GRU picks per sample."""
+    a complementary filter whose time constant the GRU picks per sample. With ``avg_order=2``
+    (needs ``derotate``) each average is a second-order Butterworth low-pass of the derotated
+    accelerometer instead (VQF's filter, ``derotated_averages(order=2)``); the state's averages are
+    then (B, K, 12), each filter's last two outputs and inputs."""
 
     arch = "gru"
 
     def __init__(self, hidden: int = 200, layers: int = 2, noise_std: float = 0.0, dropout: float = 0.0,
                  derotate: bool = False, taus: tuple[float, ...] | list[float] | None = None, skip: bool = False,
-                 blend: bool = False):
+                 blend: bool = False, avg_order: int = 1):
         super().__init__()
+        if isinstance(avg_order, bool) or avg_order not in (1, 2):
+            raise ValueError(f"gru: avg_order must be 1 or 2, got {avg_order!r}")
+        if avg_order == 2 and not derotate:
+            raise ValueError("gru: avg_order=2 (Butterworth low-passes instead of the derotated averages) needs "
+                             "derotate=1")
+        self.avg_order = int(avg_order)
         for name, flag in (("derotate", derotate), ("skip", skip), ("blend", blend)):
             if not isinstance(flag, (bool, int)):
                 raise ValueError(f"gru: {name} must be 0 or 1, got {flag!r}")
@@ -352,6 +361,8 @@ class RiannGRU(nn.Module):
             cfg.update(skip=True)
         if self.blend:
             cfg.update(blend=True)
+        if self.avg_order != 1:
+            cfg.update(avg_order=self.avg_order)
         return cfg
 
     def initial_state(self, acc0: torch.Tensor, q0: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
@@ -361,7 +372,7 @@ class RiannGRU(nn.Module):
         if not self.derotate:
             raise ValueError("gru: a start state (--burn-in) needs --net derotate=1; the plain GRU starts at zero")
         h = torch.zeros(acc0.shape[0], self.layers, self.hidden, dtype=acc0.dtype, device=acc0.device)
-        return h, acc0[:, None, :].double().repeat(1, len(self.taus), 1)
+        return h, acc0[:, None, :].double().repeat(1, len(self.taus), 1 if self.avg_order == 1 else 4)
 
     def _averages(self, acc: torch.Tensor, gyr: torch.Tensor, dt: torch.Tensor,
                   g0: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -369,7 +380,8 @@ class RiannGRU(nn.Module):
         from ``g0`` (B, K, 3) or, None, from the first samples."""
         a, w, d = (x.detach().double().cpu().numpy() for x in (acc, gyr, dt))
         g = [None] * len(a) if g0 is None else g0.detach().double().cpu().numpy()
-        feats, last = zip(*(derotated_averages(a[b], w[b], d[b], self.taus, g[b]) for b in range(len(a))), strict=True)
+        feats, last = zip(*(derotated_averages(a[b], w[b], d[b], self.taus, g[b], order=self.avg_order)
+                            for b in range(len(a))), strict=True)
         f = torch.from_numpy(np.stack(feats).reshape(len(a), a.shape[1], -1)).to(acc.dtype).to(acc.device)
         return f, torch.from_numpy(np.stack(last)).to(acc.device)
 

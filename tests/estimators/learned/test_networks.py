@@ -83,10 +83,10 @@ def test_default_widths_are_the_authors_code(arch):
         assert net.hidden[0].in_features == 33 * 128 + 256 + 100 * 256
 
 
-@pytest.mark.parametrize("derotate", [False, True])
-def test_gru_streaming_equals_full_sequence(tiny, derotate):
+@pytest.mark.parametrize("derotate,avg_order", [(False, 1), (True, 1), (True, 2)])
+def test_gru_streaming_equals_full_sequence(tiny, derotate, avg_order):
     torch.manual_seed(1)
-    net = build_network("gru", **tiny["gru"], derotate=derotate).eval()
+    net = build_network("gru", **tiny["gru"], derotate=derotate, avg_order=avg_order).eval()
     acc, gyr, _ = _window_batch(b=2, n=20)
     dt = torch.full((2, 20), 0.005)
     full, _ = net(acc, gyr, dt)
@@ -125,6 +125,40 @@ def test_derotated_gru_sees_the_averages(tiny):
         build_network("gru", **tiny["gru"], blend=1)
     with pytest.raises(ValueError, match="choose one"):
         build_network("gru", **tiny["gru"], derotate=1, skip=1, blend=1)
+
+
+def test_gru_avg_order_2_feeds_butterworth_low_passes(tiny):
+    """avg_order=2: the inputs are derotated_averages(order=2) (scipy-tested), the state carries
+    their (K, 12) filter state, burn-in (gru_advance) continues it as the network would, and
+    avg_order is checked and kept in the config."""
+    from imubench.estimators.learned.averages import AVERAGE_TAUS, derotated_averages
+    from imubench.estimators.learned.models import gru_advance
+    torch.manual_seed(5)
+    net = build_network("gru", **tiny["gru"], derotate=1, blend=1, avg_order=2).eval()
+    assert net.config()["avg_order"] == 2 and "avg_order" not in build_network("gru", **tiny["gru"]).config()
+    acc, gyr, _ = _window_batch(b=2, n=30)
+    dt = torch.full((2, 30), 0.005)
+    seen = []
+    net.gru.register_forward_hook(lambda m, inp, out: seen.append(inp[0]))
+    _, (h, g) = net(acc, gyr, dt)
+    ref, last = derotated_averages(acc[0].double().numpy(), gyr[0].double().numpy(), 0.005, order=2)
+    np.testing.assert_allclose(seen[0][0, :, 7:].numpy(), ref.reshape(30, -1) / 9.81, rtol=1e-6, atol=1e-6)
+    assert g.shape == (2, len(AVERAGE_TAUS), 12)
+    np.testing.assert_allclose(g[0].numpy(), last, rtol=0, atol=1e-6)
+    first, _ = derotated_averages(acc[0].double().numpy(), gyr[0].double().numpy(), 0.005)
+    assert np.abs(first - ref).max() > 1e-3
+    with torch.no_grad():
+        state = [x[0].double().numpy().copy() for x in net.initial_state(acc[:1, 0])]
+    assert state[1].shape == (len(AVERAGE_TAUS), 12)
+    a0, g0, d0 = (x[0].double().numpy() for x in (acc, gyr, dt))
+    gru_advance(net, a0, g0, d0, state)
+    _, (_, g_net) = net(acc[:1], gyr[:1], dt[:1], net.initial_state(acc[:1, 0]))
+    np.testing.assert_allclose(state[1], g_net[0].numpy(), rtol=0, atol=1e-9)
+    for bad in (3, True, "2"):
+        with pytest.raises(ValueError, match="avg_order must be 1 or 2"):
+            build_network("gru", **tiny["gru"], derotate=1, avg_order=bad)
+    with pytest.raises(ValueError, match="needs derotate=1"):
+        build_network("gru", **tiny["gru"], avg_order=2)
 
 
 def test_blend_head_is_a_weighted_average_of_the_averages(tiny):
