@@ -229,13 +229,12 @@ class ModelCEstimator(WindowEstimator):
 
 class GRUEstimator(_LearnedBase):
     """RIANN-style GRU trained by imubench: causal, stateful, inputs acc, gyr and dt per sample (the
-    shipped one also the derotated accelerometer averages, and it blends them: ``--net derotate=1
-    --net blend=1``, docs/learned.md)."""
+    shipped one also the derotated accelerometer's Butterworth low-passes, and it blends them:
+    ``--net derotate=1 --net blend=1 --net avg_order=2``, docs/learned.md)."""
 
     expected_failed_checks: ClassVar[dict[str, str]] = {
-        "check_static_tilt": "shipped GRU (41 CPU-min training, 286 and 100 Hz data only) leaves 0.58 deg at rest "
+        "check_static_tilt": "shipped GRU (22 CPU-min training, 286 and 100 Hz data only) leaves 0.68 deg at rest "
                              "at 50 Hz",
-        "check_zero_gyro": "shipped GRU leaves 0.58 deg at rest with an exact-zero gyroscope",
         "check_rotation_tracked": YAW_FREE_REASON,
     }
 

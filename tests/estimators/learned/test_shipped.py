@@ -73,9 +73,11 @@ def test_shipped_window_models_see_fixed_rate_windows_and_declare_their_look_ahe
 
 
 def test_shipped_gru_blends_the_derotated_averages_causally():
-    """docs/learned.md: the shipped GRU takes the derotated averages (--net derotate=1) and picks
-    their blend (--net blend=1); it looks at no future sample."""
+    """docs/learned.md: the shipped GRU takes the derotated accelerometer's Butterworth low-passes
+    (--net derotate=1 --net avg_order=2) and picks their blend (--net blend=1); it looks at no
+    future sample."""
     est = get_estimator("gru", device="cpu")
     cfg = est.metadata["config"]
     assert cfg.get("derotate") is True and cfg.get("blend") is True and not cfg.get("skip", False)
+    assert cfg.get("avg_order") == 2
     assert est.tags.causal and est.tags.lookahead_samples == 0
