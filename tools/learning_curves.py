@@ -31,11 +31,13 @@ WINDOW_RUNS = {
 #: the derotated-accelerometer runs (--net derotate=1), with the raw-input files they replaced
 DEROTATED_RUNS = {
     "Model A, 2 s, derotated, --augment-rotation 30 (shipped)": "modela-derot-rate50-rot30.csv",
-    "Model B, 2 s, derotated, --augment-rotation 30 (shipped)": "modelb-derot-rate50-rot30.csv",
+    "Model B, 2 s, derotated, --augment-rotation 30, lstm 16 (shipped before)": "modelb-derot-rate50-rot30.csv",
     "Model C, 2 s, derotated, --augment-rotation 30 (shipped)": "modelc-derot-rate50-rot30.csv",
     "Model A, 4 s, derotated (stopped)": "modela-derot-rate25.csv",
     "Model B, 4 s, derotated (stopped)": "modelb-derot-rate25.csv",
     "Model C, 4 s, derotated (stopped)": "modelc-derot-rate25.csv",
+    "Model B, 4 s, derotated, --augment-rotation 30 (stopped)": "modelb-derot-rate25-rot30.csv",
+    "Model B, 2 s, derotated, --augment-rotation 30, lstm 32 (shipped)": "modelb-derot-lstm32-rot30.csv",
     "Model A, 2 s, raw input (shipped before)": "modela-rate50.csv",
     "Model B, 2 s, raw input (shipped before)": "modelb-rate50.csv",
     "Model C, 1 s, raw input (shipped before)": "modelc-rate100-e24.csv",
@@ -48,7 +50,8 @@ GRU_RUNS = {"GRU, raw input, 200-epoch cosine plan": "gru-e200.csv",
             "GRU, derotated averages, skip=1, 100 epochs (stopped)": "gru-derot-skip-e100.csv",
             "GRU, derotated averages, blend=1, 60 epochs": "gru-derot-blend-e60.csv",
             "GRU, derotated averages, blend=1, dropout 0.2, 60 epochs": "gru-derot-blend-drop-e60.csv",
-            "GRU, derotated averages, blend=1, 120 epochs (shipped)": "gru-derot-blend-e120.csv"}
+            "GRU, derotated averages, blend=1, 120 epochs (shipped until this session)": "gru-derot-blend-e120.csv",
+            "GRU, Butterworth low-passes (avg_order=2), blend=1, 60 epochs (shipped)": "gru-derot-blend-bw2-e60.csv"}
 
 
 def _existing(runs: dict[str, str]) -> dict[str, Path]:
