@@ -125,7 +125,10 @@ def run(quick: bool = False) -> dict:
                           "job_s": statistics.median(r["job_s"] for r in runs),
                           "peak_rss_mib": max(r["peak_rss_mib"] for r in runs)} for jobs, runs in cold.items()}
         pair_ratios = [a["wall_s"] / b["wall_s"] for a, b in zip(cold[1], cold[2], strict=True)]
-        for i in range(reps):  # warm: the same run again, 2 workers (none is started: every job is cached)
+        # warm: the first 2-worker run again (none is started: every job is cached), so its metrics.csv
+        # must equal that run's but the `cached` column (a later pair's entries hold its own durations)
+        env["IMUBENCH_CACHE"] = str(Path(tmp) / "cache2-0")
+        for i in range(reps):
             warm_walls.append(timed_run(base + ["-j", "2", "--out", str(Path(tmp) / f"warm{i}")], env))
         rows.append({"workers": "1, first run", "cold wall (s)": first["wall_s"],
                      "peak RSS cold (MiB)": first["peak_rss_mib"]})
