@@ -28,7 +28,7 @@ import numpy as np
 from ...core.jit import njit
 from ..classical._common import exp_half_step
 
-__all__ = ["AVERAGE_TAUS", "derotated_averages"]
+__all__ = ["AVERAGE_TAUS", "butterworth2", "derotated_averages"]
 
 #: time constants (s) of the derotated GRU's averages
 AVERAGE_TAUS = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
@@ -47,22 +47,12 @@ def _averages_kernel(acc, gyr, dt, taus, g, out):  # pragma: no cover - compiled
                 alpha[j] = 1.0 - math.exp(-h / taus[j])
             h_alpha = h
         c, sx, sy, sz = exp_half_step(gyr[i, 0], gyr[i, 1], gyr[i, 2], h)
-        qx, qy, qz = -sx, -sy, -sz      # Δ* = (c, -s): v' = Δ* ⊗ v ⊗ Δ = R(Δ)^T v
         for j in range(k):
             a = alpha[j]
-            vx, vy, vz = g[j, 0], g[j, 1], g[j, 2]
-            tx = 2.0 * (qy * vz - qz * vy)
-            ty = 2.0 * (qz * vx - qx * vz)
-            tz = 2.0 * (qx * vy - qy * vx)
-            rx = vx + c * tx + (qy * tz - qz * ty)
-            ry = vy + c * ty + (qz * tx - qx * tz)
-            rz = vz + c * tz + (qx * ty - qy * tx)
-            g[j, 0] = (1.0 - a) * rx + a * acc[i, 0]
-            g[j, 1] = (1.0 - a) * ry + a * acc[i, 1]
-            g[j, 2] = (1.0 - a) * rz + a * acc[i, 2]
-            out[i, j, 0] = g[j, 0]
-            out[i, j, 1] = g[j, 1]
-            out[i, j, 2] = g[j, 2]
+            _turn(c, -sx, -sy, -sz, g, j, 0)  # Δ* = (c, -s): v' = Δ* ⊗ v ⊗ Δ = R(Δ)^T v
+            for m in range(3):
+                g[j, m] = (1.0 - a) * g[j, m] + a * acc[i, m]
+                out[i, j, m] = g[j, m]
 
 
 @njit(fastmath=False)
@@ -78,6 +68,18 @@ def _turn(c, qx, qy, qz, g, j, o):  # pragma: no cover - compiled
 
 
 @njit(fastmath=False)
+def butterworth2(h, tau):  # pragma: no cover - compiled
+    """``(b0, a1, a2)`` of the second-order Butterworth low-pass with cut-off ``√2/(2π·tau)`` Hz for
+    sample period ``h`` (s): bilinear transform with prewarping, ``b1 = 2·b0``, ``b2 = b0``, ``a0 = 1``
+    (``scipy.signal.butter(2, fc, fs=1/h)``; the torch twin is ``networks._butter2``)."""
+    sqrt2 = math.sqrt(2.0)
+    kt = math.tan(h / (sqrt2 * tau))  # tan(π·fc·h)
+    k2 = kt * kt
+    norm = 1.0 / (1.0 + sqrt2 * kt + k2)
+    return k2 * norm, 2.0 * (k2 - 1.0) * norm, (1.0 - sqrt2 * kt + k2) * norm
+
+
+@njit(fastmath=False)
 def _butterworth_kernel(acc, gyr, dt, taus, g, out):  # pragma: no cover - compiled
     """As :func:`_averages_kernel` with second-order Butterworth low-passes: ``g`` (K, 12) = outputs
     y[k-1], y[k-2] and inputs x[k-1], x[k-2] per time constant, in the previous sample's frame."""
@@ -85,16 +87,12 @@ def _butterworth_kernel(acc, gyr, dt, taus, g, out):  # pragma: no cover - compi
     b0 = np.empty(k)
     a1 = np.empty(k)
     a2 = np.empty(k)
-    sqrt2 = math.sqrt(2.0)
     h_coef = -1.0
     for i in range(n):
         h = dt[i]
         if h != h_coef:
             for j in range(k):
-                kt = math.tan(h / (sqrt2 * taus[j]))  # tan(π·fc·dt), fc = √2/(2π·τ)
-                k2 = kt * kt
-                norm = 1.0 / (1.0 + sqrt2 * kt + k2)
-                b0[j], a1[j], a2[j] = k2 * norm, 2.0 * (k2 - 1.0) * norm, (1.0 - sqrt2 * kt + k2) * norm
+                b0[j], a1[j], a2[j] = butterworth2(h, taus[j])
             h_coef = h
         c, sx, sy, sz = exp_half_step(gyr[i, 0], gyr[i, 1], gyr[i, 2], h)
         for j in range(k):

@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from ...core.jit import njit
+from .averages import butterworth2
 
 __all__ = ["gatedcf_run"]
 
@@ -61,7 +62,8 @@ def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, cfg, acc_s
     tau_acc, max_rate, max_bias, max_ki, tau_rest = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4]
     rest_gyr, rest_acc, rest_time, rest_memory, bias_forget = cfg[5], cfg[6], cfg[7], cfg[8], cfg[9]
     second = cfg[10] == 2.0
-    sqrt2 = math.sqrt(2.0)
+    b0, a1, a2 = 0.0, 0.0, 0.0
+    d_coef = -1.0                       # the dt the low-pass coefficients were computed for
     n = acc.shape[0]
     H = h.shape[0]
     n_in = w_ih.shape[1]
@@ -85,11 +87,10 @@ def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, cfg, acc_s
         for i in range(4):
             q[i] = tmp[i] / nq
         _rotate(q, acc[k], a_e)
-        if second:  # Butterworth, direct form I (networks._butter2)
-            kt = math.tan(d / (sqrt2 * tau_acc))
-            k2 = kt * kt
-            norm = 1.0 / (1.0 + sqrt2 * kt + k2)
-            b0, a1, a2 = k2 * norm, 2.0 * (k2 - 1.0) * norm, (1.0 - sqrt2 * kt + k2) * norm
+        if second:  # Butterworth, direct form I (networks._butter2 in torch)
+            if d != d_coef:
+                b0, a1, a2 = butterworth2(d, tau_acc)
+                d_coef = d
             for i in range(3):
                 y[i] = b0 * (a_e[i] + 2.0 * a_lp[6 + i] + a_lp[9 + i]) - a1 * a_lp[i] - a2 * a_lp[3 + i]
             for i in range(3):
