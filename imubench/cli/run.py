@@ -3,15 +3,13 @@ from __future__ import annotations
 
 import json
 import sys
+import threading
 from pathlib import Path
 
 import click
 from click.core import ParameterSource
 
 from ..core.metrics import METRICS
-from ..report.formats import rich_tables
-from ..report.tables import build_tables
-from ..report.terminal import print_table
 from ..runner.api import RunInterrupted, run
 from ..runner.executors import EXECUTORS
 from .common import (
@@ -102,9 +100,15 @@ def run_cmd(estimators, datasets, trials, dataset_options, data_root, out, set_,
         progress.stop()
         if log_fh:
             log_fh.close()
+    # the report modules (pandas) only now: with jobs to compute they were imported while the
+    # workers ran (_preloading), the parent's start-up is then only what planning needs
+    from ..report.formats import rich_tables
+    from ..report.plots import write_boxplots  # matplotlib only when a figure's inputs changed
+    from ..report.tables import build_tables
+    from ..report.terminal import print_table
+
     run_dir = Path(df.attrs["run_dir"])
     tables = build_tables(df, metric)
-    from ..report.plots import write_boxplots  # matplotlib only when a figure's inputs changed
 
     for thread in preloads:
         thread.join()
@@ -133,18 +137,29 @@ def run_cmd(estimators, datasets, trials, dataset_options, data_root, out, set_,
         sys.exit(EXIT_JOBS_FAILED)
 
 
+def _preload_report() -> None:
+    """Import what the end of a run needs: the table modules (pandas, pyarrow, tabulate: ~0.5 s)
+    first, then matplotlib's pyplot (~0.3-0.7 s)."""
+    from ..report import formats, terminal  # noqa: F401 - imported for the later `from` imports
+    from ..report.plots import _pyplot
+
+    _pyplot()
+
+
 def _preloading(on_progress):
-    """``on_progress`` that also starts importing matplotlib in a background thread
-    (:func:`~imubench.report.plots.preload`) the first time the run reports a job left to
-    compute: its boxplots will be drawn, and the import then overlaps the jobs instead of
-    following them. A run served from the cache never imports matplotlib. Returns the callback
-    and the list that receives the thread."""
+    """``on_progress`` that also starts importing the report modules and matplotlib in a
+    background thread (:func:`_preload_report`) the first time the run reports a job left to
+    compute: the metrics table and boxplots will follow the jobs, and the imports then overlap
+    the worker start-up and the jobs instead of preceding or following them. A run served from
+    the cache imports pandas when it builds its table and never imports matplotlib. Returns the
+    callback and the list that receives the thread."""
     started: list = []
 
     def wrapped(done: int, total: int, failed: int) -> None:
         if not started and done < total:
-            from ..report.plots import preload
-            started.append(preload())
+            thread = threading.Thread(target=_preload_report, name="imubench-preload-report", daemon=True)
+            thread.start()
+            started.append(thread)
         if on_progress:
             on_progress(done, total, failed)
     return wrapped, started

@@ -12,7 +12,6 @@ import functools
 import hashlib
 import json
 import os
-import threading
 from importlib.metadata import version
 from pathlib import Path
 
@@ -50,14 +49,6 @@ def _pyplot():
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
     return plt
-
-
-def preload() -> threading.Thread:
-    """Start importing matplotlib's pyplot (:func:`_pyplot`, ~0.7 s) in a background thread; for
-    a caller that will draw after a long wait (a run with jobs to compute)."""
-    thread = threading.Thread(target=_pyplot, name="imubench-preload-matplotlib", daemon=True)
-    thread.start()
-    return thread
 
 
 def _slot(label: str) -> int:

@@ -17,9 +17,7 @@ from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from ..core.codehash import hash_memo
 from ..core.errors import UsageError
@@ -47,6 +45,9 @@ from .rundir import (
     write_metrics,
 )
 from .store import ResultCache, default_cache_dir
+
+if TYPE_CHECKING:  # imported where the metrics table is built: a run with jobs to compute
+    import pandas as pd  # imports it while the workers start (cli/run.py: _preloading)
 
 __all__ = ["RunConfig", "RunInterrupted", "run", "run_config", "load_params_file", "estimator_items",
            "ResultsWriteError", "RunNotice"]
@@ -379,6 +380,7 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
         reason = signal.Signals(signum).name if signum else str(exc)
         kept = [rows[j.job_id] for j in jobs if j.job_id in rows]
         if kept:
+            import pandas as pd
             write_metrics(run_dir, order_columns(pd.DataFrame(kept)))
         manifest.update(status="interrupted", interrupted_by=reason, jobs_done=len(kept),
                         finished=_dt.datetime.now().isoformat(timespec="seconds"))
@@ -391,6 +393,8 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
             rows[job.job_id] = failed_row(job, "no result returned by the executor (worker lost)")
     if uncached:
         manifest["notes"].append(f"{len(uncached)} computed result(s) could not be written to the cache")
+    import pandas as pd
+
     df = pd.DataFrame([rows[j.job_id] for j in jobs])
     df = order_columns(df)
     save(write_metrics, run_dir, df)

@@ -1,7 +1,8 @@
 """Executors: where groups of jobs run. One interface, the same rows bit for bit whichever is used.
 
 - ``serial``: in this process (debugging).
-- ``process``: a pool of ``jobs`` worker processes on this machine (default; spawn start method).
+- ``process``: a pool of ``jobs`` worker processes on this machine (default; forked from a warm
+  fork server on Linux, spawned elsewhere: :func:`pool_context`).
 - ``dask``: a dask.distributed cluster (``scheduler="tcp://HOST:PORT"``), or a LocalCluster here.
 
 Each task is one trial's jobs: the worker loads the trial itself, so no dataset travels through
@@ -23,7 +24,7 @@ from ..core.errors import UsageError
 from .execute import failed_row, run_jobs
 from .plan import Job
 
-__all__ = ["EXECUTORS", "ExecutorLost", "execute", "default_jobs"]
+__all__ = ["EXECUTORS", "ExecutorLost", "execute", "default_jobs", "pool_context"]
 
 EXECUTORS = ("serial", "process", "dask")
 Rows = list[dict[str, Any]]
@@ -35,6 +36,35 @@ def default_jobs() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:
         return max(1, os.cpu_count() or 1)
+
+
+#: the state a fork server was started in (environment, working directory, import path): its
+#: workers inherit it, so a pool made after any of them changed spawns its workers instead
+_SERVER_STATE: list[tuple] = []
+
+
+def _process_state() -> tuple:
+    return (tuple(sorted(os.environ.items())), os.getcwd(), tuple(sys.path))
+
+
+def pool_context() -> mp.context.BaseContext:
+    """The start method of the process pool's workers.
+
+    On Linux a fork server that has imported the job modules and initialised numba
+    (:mod:`imubench.runner.warm`) once; each worker is a fork of it, so n workers pay that
+    start-up (~0.8 s of CPU) once, not n times. A forked worker carries the environment, working
+    directory and import path of the moment the server started (the first pool of this
+    process), so once any of them has changed, and on other systems, workers are spawned: a
+    fresh interpreter each, as before."""
+    if not sys.platform.startswith("linux") or "forkserver" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    state = _process_state()
+    if not _SERVER_STATE:
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["__main__", "imubench.runner.warm"])
+        _SERVER_STATE.append(state)
+        return ctx
+    return mp.get_context("forkserver" if _SERVER_STATE[0] == state else "spawn")
 
 
 def _job_text(job: Job) -> str:
@@ -68,7 +98,7 @@ def _serial(groups: list[list[Job]], context: dict, **_: Any) -> Iterator[Rows]:
 
 
 def _process(groups: list[list[Job]], context: dict, jobs: int | None = None, **_: Any) -> Iterator[Rows]:
-    """A spawn-based process pool. If a worker dies (a crash in native code, the OOM killer), the
+    """A process pool (:func:`pool_context`). If a worker dies (a crash in native code, the OOM killer), the
     pool breaks and every unfinished task with it: those are retried in a fresh pool, then job by
     job, each in a process of its own, so only the job that really kills its worker ends up
     failed ("worker lost while running …"), and the other jobs of its trial get their results."""
@@ -83,7 +113,7 @@ def _process(groups: list[list[Job]], context: dict, jobs: int | None = None, **
             workers = 1
         broken: list[list[Job]] = []
         for batch in batches:
-            pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+            pool = ProcessPoolExecutor(max_workers=workers, mp_context=pool_context())
             try:
                 futures = {pool.submit(run_jobs, g, context): g for g in batch}
                 for fut in as_completed(futures):

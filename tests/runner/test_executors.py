@@ -1,9 +1,14 @@
 """Executors: an external Dask scheduler gives the same numbers; a crashing worker fails only its jobs."""
 
+import sys
+from concurrent.futures import ProcessPoolExecutor
+
 import numpy as np
+import pytest
 
 import imubench
 from imubench.core.metrics import METRICS
+from imubench.runner import executors
 
 TRIALS = "static_tilted_100hz,slow_rotation_50hz,fast_rotation_200hz,combined_100hz"
 
@@ -54,3 +59,40 @@ def test_jsonl_log_has_one_line_per_job(tmp_path):
     lines = [json.loads(x) for x in log.read_text().splitlines()]
     assert len(lines) == 8 and {x["estimator"] for x in lines} == {"gyro", "acc"}
     assert all(x["status"] == "ok" and x["inclination"] >= 0 for x in lines)
+
+
+_LOADED = ("sorted(m for m in ('imubench.runner.execute', 'imubench.runner.warm', 'numba', 'numba.np.arraymath') "
+           "if m in __import__('sys').modules)")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the fork server is used on Linux only")
+def test_pool_workers_fork_from_a_server_that_loaded_the_job_modules_and_numba(monkeypatch):
+    """A worker starts with the job modules imported and numba's compiler initialised
+    (numba.np.arraymath is loaded by that initialisation), before its first task."""
+    monkeypatch.setattr(executors, "_SERVER_STATE", [])
+    ctx = executors.pool_context()
+    assert ctx.get_start_method() == "forkserver"
+    with ProcessPoolExecutor(1, mp_context=ctx) as pool:
+        assert pool.submit(eval, _LOADED).result() == [
+            "imubench.runner.execute", "imubench.runner.warm", "numba", "numba.np.arraymath"]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the fork server is used on Linux only")
+def test_a_pool_made_after_the_environment_or_directory_changed_spawns_workers_that_see_it(monkeypatch, tmp_path):
+    """Forked workers would carry the fork server's environment and working directory: once
+    either differs from the server's, workers are spawned and see the current ones."""
+    monkeypatch.setattr(executors, "_SERVER_STATE", [])
+    assert executors.pool_context().get_start_method() == "forkserver"
+    monkeypatch.setenv("IMUBENCH_TEST_POOL_MARK", "changed")
+    ctx = executors.pool_context()
+    assert ctx.get_start_method() == "spawn"
+    with ProcessPoolExecutor(1, mp_context=ctx) as pool:
+        assert pool.submit(eval, "__import__('os').environ.get('IMUBENCH_TEST_POOL_MARK')").result() == "changed"
+        assert pool.submit(eval, _LOADED).result() == []  # a fresh interpreter
+    monkeypatch.delenv("IMUBENCH_TEST_POOL_MARK")
+    assert executors.pool_context().get_start_method() == "forkserver"  # the server's state again
+    monkeypatch.chdir(tmp_path)
+    ctx = executors.pool_context()
+    assert ctx.get_start_method() == "spawn"
+    with ProcessPoolExecutor(1, mp_context=ctx) as pool:
+        assert pool.submit(eval, "__import__('os').getcwd()").result() == str(tmp_path)

@@ -289,12 +289,18 @@ def test_a_worker_loads_no_table_or_plot_library(tmp_path):
     assert ast.literal_eval(_python(probe).strip().splitlines()[-1]) == []
 
 
-def test_a_run_with_jobs_to_compute_imports_matplotlib_beside_them():
-    """The CLI's progress callback starts the matplotlib import on the first report of a job
-    left to compute (a cold run draws its boxplots), never for a run served from the cache."""
+def test_a_run_with_jobs_to_compute_imports_pandas_and_matplotlib_beside_them():
+    """`imubench run` starts planning without pandas, pyarrow or matplotlib (0.5 s + 0.3 s); its
+    progress callback imports them in a thread on the first report of a job left to compute (the
+    workers start meanwhile), never for a run served from the cache."""
     probe = ("import sys\nfrom imubench.cli.run import _preloading\nseen = []\n"
+             "late = ('pandas', 'pyarrow', 'matplotlib', 'tabulate')\n"
+             "assert not [m for m in late if m in sys.modules], [m for m in late if m in sys.modules]\n"
              "cb, started = _preloading(lambda *a: seen.append(a))\n"
-             "cb(3, 3, 0)\nassert not started and 'matplotlib' not in sys.modules\n"
+             "cb(3, 3, 0)\nassert not started and not [m for m in late if m in sys.modules]\n"
              "cb(0, 3, 0)\ncb(1, 3, 0)\nassert len(started) == 1 and seen == [(3, 3, 0), (0, 3, 0), (1, 3, 0)]\n"
-             "started[0].join()\nprint('matplotlib.pyplot' in sys.modules)\n")
-    assert _python(probe).strip().splitlines()[-1] == "True"
+             "started[0].join()\n"
+             "print(sorted(m for m in ('pandas', 'pyarrow', 'matplotlib.pyplot', 'imubench.report.formats') "
+             "if m in sys.modules))\n")
+    assert ast.literal_eval(_python(probe).strip().splitlines()[-1]) == [
+        "imubench.report.formats", "matplotlib.pyplot", "pandas", "pyarrow"]

@@ -1,0 +1,22 @@
+"""What the process pool's fork server loads once for all its workers (Linux).
+
+A spawned worker starts an interpreter, imports the job modules and numba, and initialises
+numba's compiler state before its first job can load a cached kernel: ~0.8 s of CPU, paid by
+every worker. The fork server (:func:`imubench.runner.executors.pool_context`) imports this
+module once; each worker forked from it starts with all of that done, and only loads the
+kernels its jobs call.
+"""
+from __future__ import annotations
+
+from ..estimators.classical._common import tilt_q0
+from .execute import run_jobs
+
+__all__ = ["run_jobs", "warm"]
+
+
+def warm() -> None:
+    """Import numba and initialise its compiler state by calling one small cached kernel."""
+    tilt_q0(0.0, 0.0, 1.0)
+
+
+warm()
