@@ -130,15 +130,17 @@ def _read(path: str, mtime_ns: int = 0) -> dict[str, Any]:
 
 
 def catalogs() -> list[Catalog]:
-    """The catalogues in force, first to last (a file named twice is read once, at its first place)."""
+    """The catalogues in force, first to last (a file named twice, by any path or link, is read
+    once, at its first place). One ``stat`` per file and call: the file's identity (device,
+    inode) finds repeats and its modification time keys the parsed contents (called per job)."""
     out, seen = [], set()
     for origin, path in _sources():
-        key = path.resolve()
-        if key in seen:
+        st = os.stat(path)
+        if (st.st_dev, st.st_ino) in seen:
             continue
-        seen.add(key)
+        seen.add((st.st_dev, st.st_ino))
         first = origin in ("built-in", f"${CONFIG_ENV}")
-        out.append(Catalog(path, origin, _read(str(path), path.stat().st_mtime_ns), builtin=first))
+        out.append(Catalog(path, origin, _read(str(path), st.st_mtime_ns), builtin=first))
     return out
 
 

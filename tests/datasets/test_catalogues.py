@@ -138,6 +138,23 @@ def test_order_builtin_env_local_then_option_later_wins(tmp_path, isolated, monk
     assert get_dataset("broad").path == tmp_path / "mybroad" and "splits" not in get_dataset("broad").entry
 
 
+def test_a_catalogue_named_twice_by_any_path_is_read_once_at_its_first_place(tmp_path, isolated, monkeypatch):
+    """The same file through a symbolic link, a hard link or a relative path counts once (its
+    first place); a copy is another file; an edit is seen at the next call."""
+    cat = tmp_path / "cat.toml"
+    cat.write_text('[datasets.mine]\nadapter = "table"\npath = "one"\n')
+    (tmp_path / "link.toml").symlink_to(cat)
+    os.link(cat, tmp_path / "hard.toml")
+    shutil.copy(cat, tmp_path / "copy.toml")
+    monkeypatch.setenv("IMUBENCH_CATALOG", str(tmp_path / "link.toml"))
+    config.use_catalogs([cat, tmp_path / "hard.toml", Path(os.path.relpath(cat)), tmp_path / "copy.toml"])
+    assert [(c.origin, c.path.name) for c in config.catalogs()] == [
+        ("built-in", "datasets.toml"), ("$IMUBENCH_CATALOG", "link.toml"), ("--catalog", "copy.toml")]
+    cat.write_text('[datasets.mine]\nadapter = "table"\npath = "two"\n')
+    os.utime(cat, ns=(cat.stat().st_atime_ns, cat.stat().st_mtime_ns + 10**9))
+    assert config.catalogs()[1].data["datasets"]["mine"]["path"] == "two"
+
+
 def test_missing_catalogue_files_are_usage_errors(tmp_path, monkeypatch):
     with pytest.raises(UsageError, match="--catalog .*nope.toml: file not found"):
         config.use_catalogs([tmp_path / "nope.toml"])
