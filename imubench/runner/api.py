@@ -28,7 +28,7 @@ from ..datasets.base import dataset_class, get_dataset
 from ..datasets.config import catalogs_in_use, user_catalog_paths
 from ..estimators.base import Estimator, estimator_class, get_estimator, list_estimators, register_estimator
 from .execute import CACHE_WRITE_ERROR, cached_row, failed_row, prepare_worker
-from .executors import EXECUTORS, ExecutorLost, default_jobs, execute
+from .executors import EXECUTORS, ExecutorLost, default_jobs, execute, start_method
 from .plan import EstimatorSpec, Job, canonical_label, parse_estimator_list, plan_jobs
 from .provenance import environment
 from .rundir import (
@@ -242,6 +242,8 @@ def run_config(config: RunConfig, out: str | Path | None = None, results_dir: st
     """
     if config.executor not in EXECUTORS:
         raise UsageError(f"unknown executor '{config.executor}'; valid executors: {', '.join(EXECUTORS)}")
+    if config.executor == "process":
+        start_method()  # a wrong $IMUBENCH_START_METHOD is refused before the run directory is made
     prepare_worker(config.plugins, config.classes)
     with catalogs_in_use(config.catalogs):
         return _run_config(config, out, results_dir, command, progress, log, resumed, notice)

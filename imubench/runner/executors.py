@@ -24,7 +24,7 @@ from ..core.errors import UsageError
 from .execute import failed_row, run_jobs
 from .plan import Job
 
-__all__ = ["EXECUTORS", "ExecutorLost", "execute", "default_jobs", "pool_context"]
+__all__ = ["EXECUTORS", "ExecutorLost", "START_METHOD_ENV", "execute", "default_jobs", "pool_context", "start_method"]
 
 EXECUTORS = ("serial", "process", "dask")
 Rows = list[dict[str, Any]]
@@ -47,6 +47,21 @@ def _process_state() -> tuple:
     return (tuple(sorted(os.environ.items())), os.getcwd(), tuple(sys.path))
 
 
+#: environment variable: ``spawn`` starts every pool worker as a fresh interpreter (the default,
+#: ``forkserver``, forks them from a warm server on Linux; see :func:`pool_context`)
+START_METHOD_ENV = "IMUBENCH_START_METHOD"
+START_METHODS = ("forkserver", "spawn")
+
+
+def start_method() -> str:
+    """``$IMUBENCH_START_METHOD`` (default ``forkserver``); a UsageError naming it when it is neither."""
+    wanted = os.environ.get(START_METHOD_ENV, "").strip().lower() or "forkserver"
+    if wanted not in START_METHODS:
+        raise UsageError(f"${START_METHOD_ENV} must be one of {', '.join(START_METHODS)}, got "
+                         f"{os.environ[START_METHOD_ENV]!r}")
+    return wanted
+
+
 def pool_context() -> mp.context.BaseContext:
     """The start method of the process pool's workers.
 
@@ -54,9 +69,10 @@ def pool_context() -> mp.context.BaseContext:
     (:mod:`imubench.runner.warm`) once; each worker is a fork of it, so n workers pay that
     start-up (~0.8 s of CPU) once, not n times. A forked worker carries the environment, working
     directory and import path of the moment the server started (the first pool of this
-    process), so once any of them has changed, and on other systems, workers are spawned: a
-    fresh interpreter each, as before."""
-    if not sys.platform.startswith("linux") or "forkserver" not in mp.get_all_start_methods():
+    process), so once any of them has changed, on other systems, and with
+    ``$IMUBENCH_START_METHOD=spawn``, workers are spawned: a fresh interpreter each."""
+    wanted = start_method()
+    if wanted == "spawn" or not sys.platform.startswith("linux") or "forkserver" not in mp.get_all_start_methods():
         return mp.get_context("spawn")
     state = _process_state()
     if not _SERVER_STATE:

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import imubench
+from imubench.core.errors import UsageError
 from imubench.core.metrics import METRICS
 from imubench.runner import executors
 
@@ -96,3 +97,15 @@ def test_a_pool_made_after_the_environment_or_directory_changed_spawns_workers_t
     assert ctx.get_start_method() == "spawn"
     with ProcessPoolExecutor(1, mp_context=ctx) as pool:
         assert pool.submit(eval, "__import__('os').getcwd()").result() == str(tmp_path)
+
+
+def test_the_start_method_can_be_spawn_and_a_wrong_one_is_refused(monkeypatch, tmp_path):
+    monkeypatch.setattr(executors, "_SERVER_STATE", [])
+    monkeypatch.setenv("IMUBENCH_START_METHOD", "spawn")
+    assert executors.pool_context().get_start_method() == "spawn"
+    monkeypatch.setenv("IMUBENCH_START_METHOD", "fork")
+    with pytest.raises(UsageError, match=r"\$IMUBENCH_START_METHOD must be one of forkserver, spawn, got 'fork'"):
+        executors.pool_context()
+    with pytest.raises(UsageError, match="IMUBENCH_START_METHOD"):  # before anything is written
+        imubench.run("madgwick", "synthetic", trials="static_tilted_100hz", out=tmp_path / "r", cache=False)
+    assert not (tmp_path / "r").exists()
