@@ -113,18 +113,23 @@ def run(quick: bool = False) -> dict:
                       env["IMUBENCH_TRIAL_CACHE"])
         # cold 1 and 2 workers in alternation, `pairs` times (this host's speed drifts by tens of
         # per cent within minutes: one pair measured the drift as often as the speed-up), medians
-        cold: dict[int, list[dict]] = {1: [], 2: []}
+        # with them, 2 spawned workers (IMUBENCH_START_METHOD=spawn: each a fresh interpreter, the pool
+        # before the fork server) as the previous code path
+        cold: dict[int | str, list[dict]] = {1: [], 2: [], "2s": []}
         for i in range(pairs):
-            for jobs in (1, 2):
-                env["IMUBENCH_CACHE"] = str(Path(tmp) / f"cache{jobs}-{i}")
-                out = Path(tmp) / (f"cold{jobs}" if i == 0 else f"cold{jobs}-{i}")
-                r = timed_run(base + ["-j", str(jobs), "--out", str(out)], env)
+            for key in (1, 2, "2s"):
+                jobs = 2 if key == "2s" else key
+                run_env = dict(env, IMUBENCH_CACHE=str(Path(tmp) / f"cache{key}-{i}"),
+                               **({"IMUBENCH_START_METHOD": "spawn"} if key == "2s" else {}))
+                out = Path(tmp) / (f"cold{key}" if i == 0 else f"cold{key}-{i}")
+                r = timed_run(base + ["-j", str(jobs), "--out", str(out)], run_env)
                 r["job_s"] = float(pd.read_csv(out / "metrics.csv")["duration_s"].sum())
-                cold[jobs].append(r)
-        results = {jobs: {"wall_s": statistics.median(r["wall_s"] for r in runs),
-                          "job_s": statistics.median(r["job_s"] for r in runs),
-                          "peak_rss_mib": max(r["peak_rss_mib"] for r in runs)} for jobs, runs in cold.items()}
+                cold[key].append(r)
+        results = {key: {"wall_s": statistics.median(r["wall_s"] for r in runs),
+                         "job_s": statistics.median(r["job_s"] for r in runs),
+                         "peak_rss_mib": max(r["peak_rss_mib"] for r in runs)} for key, runs in cold.items()}
         pair_ratios = [a["wall_s"] / b["wall_s"] for a, b in zip(cold[1], cold[2], strict=True)]
+        spawn_ratios = [a["wall_s"] / b["wall_s"] for a, b in zip(cold["2s"], cold[2], strict=True)]
         # warm: the first 2-worker run again (none is started: every job is cached), so its metrics.csv
         # must equal that run's but the `cached` column (a later pair's entries hold its own durations)
         env["IMUBENCH_CACHE"] = str(Path(tmp) / "cache2-0")
@@ -132,10 +137,10 @@ def run(quick: bool = False) -> dict:
             warm_walls.append(timed_run(base + ["-j", "2", "--out", str(Path(tmp) / f"warm{i}")], env))
         rows.append({"workers": "1, first run", "cold wall (s)": first["wall_s"],
                      "peak RSS cold (MiB)": first["peak_rss_mib"]})
-        for jobs in (1, 2):
-            rows.append({"workers": jobs, "cold wall (s)": results[jobs]["wall_s"],
-                         "peak RSS cold (MiB)": results[jobs]["peak_rss_mib"],
-                         "estimate() s, sum over jobs": round(results[jobs]["job_s"], 2)})
+        for key, label in ((1, 1), (2, 2), ("2s", "2, spawned (before)")):
+            rows.append({"workers": label, "cold wall (s)": results[key]["wall_s"],
+                         "peak RSS cold (MiB)": results[key]["peak_rss_mib"],
+                         "estimate() s, sum over jobs": round(results[key]["job_s"], 2)})
         speedup = results[1]["wall_s"] / results[2]["wall_s"]
         warm_s = sorted(w["wall_s"] for w in warm_walls)
         warm_median = warm_s[len(warm_s) // 2]
@@ -165,6 +170,7 @@ def run(quick: bool = False) -> dict:
           flush=True)
     slowdown = results[2]["job_s"] / results[1]["job_s"]
     serial = results[1]["wall_s"] - results[1]["job_s"]
+    fork_gain = results["2s"]["wall_s"] / results[2]["wall_s"]
     return {
         "title": "End to end: imubench run over the local datasets",
         "description": (f"`imubench run -e {','.join(ests)} -d {datasets}` in a subprocess (numba kernels already "
@@ -175,19 +181,27 @@ def run(quick: bool = False) -> dict:
                         "every 50 ms."),
         "estimators": ests, "datasets": datasets,
         "speedup_2_workers": round(speedup, 2), "warm_wall_s": warm_median,
+        "forkserver_vs_spawn_2_workers": round(fork_gain, 2),
         "tables": {"Wall time and memory": rows, "Scaling (2 workers, trials repeated)": scaling},
         "notes": [f"speed-up with 2 workers (cold): {speedup:.2f}x (target >= 1.8x), the medians of {pairs} runs each "
                   f"in alternation (the pairs' own ratios: {', '.join(f'{x:.2f}' for x in pair_ratios)})",
                   f"what bounds it, measured in the same runs: the jobs' estimate() calls (column 'estimate() s, "
                   f"sum over jobs') took {results[1]['job_s']:.2f} s in one worker and {results[2]['job_s']:.2f} s "
-                  f"summed over two workers running at once, {slowdown:.2f}x as much (each worker loads numba and "
-                  f"every kernel from its cache inside its first jobs, and the two processes share the machine's "
-                  f"caches and memory bandwidth, on a shared host its cores too), so the jobs alone, split "
-                  f"perfectly, cannot run faster than 2 / {slowdown:.2f} = {2 / slowdown:.2f}x; "
-                  f"around them, {serial:.2f} s of the 1-worker wall time is not inside a job's estimate() "
-                  "(interpreter and imports, planning, a worker's start-up with numba and its kernels' cache "
-                  "loads, trial loading, metrics, cache writes, tables, boxplots), of which the parent's part "
-                  "does not shrink with more workers",
+                  f"summed over two workers running at once, {slowdown:.2f}x as much (each worker loads the "
+                  f"kernels its jobs call from numba's cache, and the two processes share the machine's caches "
+                  f"and memory bandwidth, on a shared host its cores too), so the jobs alone, split perfectly, "
+                  f"cannot run faster than 2 / {slowdown:.2f} = {2 / slowdown:.2f}x; around them, {serial:.2f} s "
+                  "of the 1-worker wall time is not inside a job's estimate() (interpreter and imports, "
+                  "planning, the fork server's start-up, trial loading, metrics, cache writes, tables, "
+                  "boxplots), and the parent's part of it (start-up, planning, the tables and boxplots after "
+                  "the last job) does not shrink with more workers",
+                  f"lever, warm workers (runner/executors.pool_context): 2 workers forked from a fork server that "
+                  f"imported the job modules and initialised numba once, against 2 spawned workers that each "
+                  f"do it (IMUBENCH_START_METHOD=spawn, the pool before): {results[2]['wall_s']:.2f} s against "
+                  f"{results['2s']['wall_s']:.2f} s cold wall ({fork_gain:.2f}x; pairs "
+                  f"{', '.join(f'{x:.2f}' for x in spawn_ratios)}), estimate() summed over the jobs "
+                  f"{results[2]['job_s']:.2f} s against {results['2s']['job_s']:.2f} s (a spawned worker's first "
+                  "jobs include its numba start-up)",
                   f"warm re-run: {warm_median:.2f} s, median of {reps} (target < 1.0 s)",
                   f"warm metrics.csv identical to the cold run's (but the `cached` column): {identical}",
                   f"peak RSS: {max(r['peak_rss_mib'] for r in results.values()):.0f} MiB (target < 2048 MiB)",
@@ -196,8 +210,9 @@ def run(quick: bool = False) -> dict:
                   "levers of a cold run: trials come from the decoded-trial cache once a first run has decoded "
                   "them (docs/running.md; the '1, first run' row decodes every file and runs the data checks); "
                   "a worker process imports no pandas or pyarrow (about 0.5 s less start-up per worker); "
-                  "matplotlib is imported in a background thread from the first job on, so the boxplots do not "
-                  "wait for it after the last job",
+                  "the parent plans without pandas, pyarrow and matplotlib and imports them in a background "
+                  "thread once a job is left to compute, while the workers start (cli/run.py), so neither the "
+                  "pool's start nor the tables and boxplots after the last job wait for them",
                   "levers of a warm re-run: the per-trial tables are split to the terminal's width from one "
                   "measurement per column (it was one per candidate part, quadratic in the columns) and each "
                   "cell's markup is parsed once (report/terminal.py): printing this suite's two tables at 80 "
