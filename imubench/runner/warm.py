@@ -15,8 +15,13 @@ __all__ = ["run_jobs", "warm"]
 
 
 def warm() -> None:
-    """Import numba and initialise its compiler state by calling one small cached kernel."""
-    tilt_q0(0.0, 0.0, 1.0)
+    """Import numba and initialise its compiler state by calling one small cached kernel. Never
+    raises: the fork server must come up whatever happens here (an exception would break every
+    pool of the run); a worker meets the same problem in its first job, which reports it."""
+    try:
+        tilt_q0(0.0, 0.0, 1.0)
+    except Exception:  # noqa: BLE001 - see above
+        pass
 
 
 warm()

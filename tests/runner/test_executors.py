@@ -109,3 +109,15 @@ def test_the_start_method_can_be_spawn_and_a_wrong_one_is_refused(monkeypatch, t
     with pytest.raises(UsageError, match="IMUBENCH_START_METHOD"):  # before anything is written
         imubench.run("madgwick", "synthetic", trials="static_tilted_100hz", out=tmp_path / "r", cache=False)
     assert not (tmp_path / "r").exists()
+
+
+def test_the_fork_servers_warm_up_never_raises(monkeypatch):
+    """An error while warming (numba missing or broken) must not keep the fork server from
+    starting: the jobs then report it themselves."""
+    from imubench.runner import warm
+
+    def broken(*_):
+        raise RuntimeError("numba is broken")
+
+    monkeypatch.setattr(warm, "tilt_q0", broken)
+    assert warm.warm() is None
