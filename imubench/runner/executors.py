@@ -53,6 +53,14 @@ START_METHOD_ENV = "IMUBENCH_START_METHOD"
 START_METHODS = ("forkserver", "spawn")
 
 
+def _foreign_server() -> bool:
+    """Whether this process already runs a fork server that imubench did not start (one per
+    process, started by other code with its own preload list and environment)."""
+    from multiprocessing import forkserver
+
+    return getattr(getattr(forkserver, "_forkserver", None), "_forkserver_pid", None) is not None
+
+
 def start_method() -> str:
     """``$IMUBENCH_START_METHOD`` (default ``forkserver``); a UsageError naming it when it is neither."""
     wanted = os.environ.get(START_METHOD_ENV, "").strip().lower() or "forkserver"
@@ -76,6 +84,8 @@ def pool_context() -> mp.context.BaseContext:
         return mp.get_context("spawn")
     state = _process_state()
     if not _SERVER_STATE:
+        if _foreign_server():
+            return mp.get_context("spawn")
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(["__main__", "imubench.runner.warm"])
         _SERVER_STATE.append(state)

@@ -71,6 +71,7 @@ def test_pool_workers_fork_from_a_server_that_loaded_the_job_modules_and_numba(m
     """A worker starts with the job modules imported and numba's compiler initialised
     (numba.np.arraymath is loaded by that initialisation), before its first task."""
     monkeypatch.setattr(executors, "_SERVER_STATE", [])
+    monkeypatch.setattr(executors, "_foreign_server", lambda: False)  # an earlier test's pool may run one
     ctx = executors.pool_context()
     assert ctx.get_start_method() == "forkserver"
     with ProcessPoolExecutor(1, mp_context=ctx) as pool:
@@ -83,6 +84,7 @@ def test_a_pool_made_after_the_environment_or_directory_changed_spawns_workers_t
     """Forked workers would carry the fork server's environment and working directory: once
     either differs from the server's, workers are spawned and see the current ones."""
     monkeypatch.setattr(executors, "_SERVER_STATE", [])
+    monkeypatch.setattr(executors, "_foreign_server", lambda: False)
     assert executors.pool_context().get_start_method() == "forkserver"
     monkeypatch.setenv("IMUBENCH_TEST_POOL_MARK", "changed")
     ctx = executors.pool_context()
@@ -101,6 +103,7 @@ def test_a_pool_made_after_the_environment_or_directory_changed_spawns_workers_t
 
 def test_the_start_method_can_be_spawn_and_a_wrong_one_is_refused(monkeypatch, tmp_path):
     monkeypatch.setattr(executors, "_SERVER_STATE", [])
+    monkeypatch.setattr(executors, "_foreign_server", lambda: False)
     monkeypatch.setenv("IMUBENCH_START_METHOD", "spawn")
     assert executors.pool_context().get_start_method() == "spawn"
     monkeypatch.setenv("IMUBENCH_START_METHOD", "fork")
@@ -121,3 +124,12 @@ def test_the_fork_servers_warm_up_never_raises(monkeypatch):
 
     monkeypatch.setattr(warm, "tilt_q0", broken)
     assert warm.warm() is None
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the fork server is used on Linux only")
+def test_a_fork_server_started_by_other_code_is_not_used(monkeypatch):
+    """Its workers would carry its own preload list and environment: imubench spawns instead."""
+    monkeypatch.setattr(executors, "_SERVER_STATE", [])
+    monkeypatch.setattr(executors, "_foreign_server", lambda: True)
+    assert executors.pool_context().get_start_method() == "spawn"
+    assert executors._SERVER_STATE == []
