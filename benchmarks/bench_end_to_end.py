@@ -212,7 +212,10 @@ def run(quick: bool = False) -> dict:
                   "a worker process imports no pandas or pyarrow (about 0.5 s less start-up per worker); "
                   "the parent plans without pandas, pyarrow and matplotlib and imports them in a background "
                   "thread once a job is left to compute, while the workers start (cli/run.py), so neither the "
-                  "pool's start nor the tables and boxplots after the last job wait for them",
+                  "pool's start nor the tables and boxplots after the last job wait for them; the dataset "
+                  "catalogues, looked up per job, cost one stat per file (datasets/config.catalogs, a file's "
+                  "device and inode instead of Path.resolve(): 157 -> 61 ms per 2000 calls, measured apart "
+                  "on 2026-12-24)",
                   "levers of a warm re-run: the per-trial tables are split to the terminal's width from one "
                   "measurement per column (it was one per candidate part, quadratic in the columns) and each "
                   "cell's markup is parsed once (report/terminal.py): printing this suite's two tables at 80 "

@@ -1,5 +1,6 @@
 """Executors: an external Dask scheduler gives the same numbers; a crashing worker fails only its jobs."""
 
+import subprocess
 import sys
 from concurrent.futures import ProcessPoolExecutor
 
@@ -133,3 +134,44 @@ def test_a_fork_server_started_by_other_code_is_not_used(monkeypatch):
     monkeypatch.setattr(executors, "_foreign_server", lambda: True)
     assert executors.pool_context().get_start_method() == "spawn"
     assert executors._SERVER_STATE == []
+
+
+_USER_MAIN = '''
+import sys
+
+import numpy as np
+
+import imubench
+from imubench.estimators import Estimator, EstimatorTags
+
+
+class Still(Estimator):
+    """Always the identity (a user's class in the __main__ module)."""
+    name = "still-main"
+    tags = EstimatorTags(family="baseline")
+
+    def __init__(self):
+        pass
+
+    def _estimate(self, s):
+        return np.tile([1.0, 0, 0, 0], (s.n, 1))
+
+
+if __name__ == "__main__":
+    df = imubench.run([Still()], "synthetic", trials="static_tilted_100hz,slow_rotation_50hz", jobs=2,
+                      cache=False, out=sys.argv[1])
+    print(df["status"].tolist(), df["error"].tolist())
+'''
+
+
+@pytest.mark.parametrize("how", ["script", "module"])
+def test_an_estimator_class_of_the_main_module_reaches_the_workers(tmp_path, how):
+    """A user's class defined in the program's __main__ runs in pool workers, whether the program
+    is a script (``python bench.py``) or a module (``python -m bench``): a forked worker, like a
+    spawned one, imports the main module again (multiprocessing's preparation data) before its
+    first task."""
+    (tmp_path / "bench.py").write_text(_USER_MAIN)
+    cmd = [sys.executable, "bench.py"] if how == "script" else [sys.executable, "-m", "bench"]
+    res = subprocess.run([*cmd, str(tmp_path / "out")], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.strip().splitlines()[-1] == "['ok', 'ok'] ['', '']", res.stdout + res.stderr[-2000:]
