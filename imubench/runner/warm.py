@@ -9,9 +9,9 @@ kernels its jobs call.
 from __future__ import annotations
 
 from ..estimators.classical._common import tilt_q0
-from .execute import run_jobs
+from . import execute  # noqa: F401 - the job modules a worker runs (what the fork server is for)
 
-__all__ = ["run_jobs", "warm"]
+__all__ = ["warm"]
 
 
 def warm() -> None:

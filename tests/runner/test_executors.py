@@ -63,16 +63,22 @@ def test_jsonl_log_has_one_line_per_job(tmp_path):
     assert all(x["status"] == "ok" and x["inclination"] >= 0 for x in lines)
 
 
+@pytest.fixture
+def no_server_yet(monkeypatch):
+    """This module's pool_context as in a process that started no fork server (an earlier test's
+    pool may run one: it is not taken for somebody else's)."""
+    monkeypatch.setattr(executors, "_SERVER_STATE", [])
+    monkeypatch.setattr(executors, "_foreign_server", lambda: False)
+
+
 _LOADED = ("sorted(m for m in ('imubench.runner.execute', 'imubench.runner.warm', 'numba', 'numba.np.arraymath') "
            "if m in __import__('sys').modules)")
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the fork server is used on Linux only")
-def test_pool_workers_fork_from_a_server_that_loaded_the_job_modules_and_numba(monkeypatch):
+def test_pool_workers_fork_from_a_server_that_loaded_the_job_modules_and_numba(no_server_yet):
     """A worker starts with the job modules imported and numba's compiler initialised
     (numba.np.arraymath is loaded by that initialisation), before its first task."""
-    monkeypatch.setattr(executors, "_SERVER_STATE", [])
-    monkeypatch.setattr(executors, "_foreign_server", lambda: False)  # an earlier test's pool may run one
     ctx = executors.pool_context()
     assert ctx.get_start_method() == "forkserver"
     with ProcessPoolExecutor(1, mp_context=ctx) as pool:
@@ -81,11 +87,10 @@ def test_pool_workers_fork_from_a_server_that_loaded_the_job_modules_and_numba(m
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the fork server is used on Linux only")
-def test_a_pool_made_after_the_environment_or_directory_changed_spawns_workers_that_see_it(monkeypatch, tmp_path):
+def test_a_pool_made_after_the_environment_or_directory_changed_spawns_workers_that_see_it(monkeypatch, tmp_path,
+                                                                                           no_server_yet):
     """Forked workers would carry the fork server's environment and working directory: once
     either differs from the server's, workers are spawned and see the current ones."""
-    monkeypatch.setattr(executors, "_SERVER_STATE", [])
-    monkeypatch.setattr(executors, "_foreign_server", lambda: False)
     assert executors.pool_context().get_start_method() == "forkserver"
     monkeypatch.setenv("IMUBENCH_TEST_POOL_MARK", "changed")
     ctx = executors.pool_context()
@@ -102,9 +107,7 @@ def test_a_pool_made_after_the_environment_or_directory_changed_spawns_workers_t
         assert pool.submit(eval, "__import__('os').getcwd()").result() == str(tmp_path)
 
 
-def test_the_start_method_can_be_spawn_and_a_wrong_one_is_refused(monkeypatch, tmp_path):
-    monkeypatch.setattr(executors, "_SERVER_STATE", [])
-    monkeypatch.setattr(executors, "_foreign_server", lambda: False)
+def test_the_start_method_can_be_spawn_and_a_wrong_one_is_refused(monkeypatch, tmp_path, no_server_yet):
     monkeypatch.setenv("IMUBENCH_START_METHOD", "spawn")
     assert executors.pool_context().get_start_method() == "spawn"
     monkeypatch.setenv("IMUBENCH_START_METHOD", "fork")

@@ -62,7 +62,7 @@ def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, cfg, acc_s
     tau_acc, max_rate, max_bias, max_ki, tau_rest = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4]
     rest_gyr, rest_acc, rest_time, rest_memory, bias_forget = cfg[5], cfg[6], cfg[7], cfg[8], cfg[9]
     second = cfg[10] == 2.0
-    b0, a1, a2 = 0.0, 0.0, 0.0
+    b0, a1, a2, beta, b_r = 0.0, 0.0, 0.0, 0.0, 0.0
     d_coef = -1.0                       # the dt the low-pass coefficients were computed for
     n = acc.shape[0]
     H = h.shape[0]
@@ -87,10 +87,14 @@ def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, cfg, acc_s
         for i in range(4):
             q[i] = tmp[i] / nq
         _rotate(q, acc[k], a_e)
-        if second:  # Butterworth, direct form I (networks._butter2 in torch)
-            if d != d_coef:
+        if d != d_coef:  # the low-passes' coefficients, once per change of dt (a tan or exp each)
+            if second:
                 b0, a1, a2 = butterworth2(d, tau_acc)
-                d_coef = d
+            else:
+                beta = 1.0 - math.exp(-d / tau_acc)
+            b_r = 1.0 - math.exp(-d / tau_rest)
+            d_coef = d
+        if second:  # Butterworth, direct form I (networks._butter2 in torch)
             for i in range(3):
                 y[i] = b0 * (a_e[i] + 2.0 * a_lp[6 + i] + a_lp[9 + i]) - a1 * a_lp[i] - a2 * a_lp[3 + i]
             for i in range(3):
@@ -99,7 +103,6 @@ def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, cfg, acc_s
                 a_lp[3 + i] = a_lp[i]
                 a_lp[i] = y[i]
         else:
-            beta = 1.0 - math.exp(-d / tau_acc)
             for i in range(3):
                 a_lp[i] += beta * (a_e[i] - a_lp[i])
                 y[i] = a_lp[i]
@@ -109,7 +112,6 @@ def gatedcf_run(acc, gyr, dt, w_ih, w_hh, b_ih, b_hh, w_head, b_head, cfg, acc_s
         sin_t = math.sqrt(uy * uy + ux * ux)
         f = math.atan2(sin_t, uz) / max(sin_t, 1e-12)
         ex, ey = uy * f, -ux * f
-        b_r = 1.0 - math.exp(-d / tau_rest)
         dg2 = 0.0
         da2 = 0.0
         for i in range(3):
