@@ -6,9 +6,11 @@ over the evaluated samples with a finite reference) in one pass, for one estimat
 The grid pass walks a grid kernel's (N, 4, P) output with the settings innermost, like the
 kernels, so the P settings fill the vector lanes: its angles come from :func:`atan2_pos`
 (selects and a polynomial, no libm call, within 2 ulp of ``math.atan2``) instead of libm's
-scalar ``atan2``, and chunks of settings run on threads (:mod:`imubench.core.parallel`). Every
-setting gets the same bits whatever the grid, chunk or thread count; they may differ from
-:func:`evaluate_fast`'s in the last bits (≤ 1e-13 deg, tested).
+scalar ``atan2``, the earth-frame error is computed once per sample and setting for all the
+metrics asked for, and its multiplies and adds may fuse (``fastmath={"contract"}``: FMA where
+the CPU has it; nothing else of fast-math). Every setting gets the same bits whatever the grid,
+chunk or thread count; they may differ from :func:`evaluate_fast`'s in the last bits (≤ 1e-13
+deg, tested).
 """
 from __future__ import annotations
 
@@ -159,7 +161,7 @@ PI_2 = math.pi / 2.0
 PI_4 = math.pi / 4.0
 
 
-@njit(fastmath=False, error_model="numpy", inline="always")
+@njit(fastmath={"contract"}, error_model="numpy", inline="always")
 def atan2_pos(y, x):  # pragma: no cover - compiled
     """``atan2(y, x)`` in [0, π/2] rad for ``y, x >= 0`` (0 for both 0), without branches or libm
     calls so that a loop over settings vectorises: the smaller over the larger argument, reduced
@@ -180,7 +182,7 @@ def atan2_pos(y, x):  # pragma: no cover - compiled
     return PI_2 - r if swap else r
 
 
-@njit(fastmath=False, error_model="numpy", inline="always")
+@njit(fastmath={"contract"}, error_model="numpy", inline="always")
 def _half_angle_sel(X, Y):  # pragma: no cover - compiled
     """:func:`_half_angle` with selects instead of branches (the same bits)."""
     r = math.sqrt(X * X + Y * Y)
@@ -194,19 +196,24 @@ def _half_angle_sel(X, Y):  # pragma: no cover - compiled
     return (1.0 if r == 0.0 else c), (0.0 if r == 0.0 else s)
 
 
-@njit(fastmath=False, error_model="numpy", inline="always")
+@njit(fastmath={"contract"}, error_model="numpy", inline="always")
 def _yawfree_sel(w, x, y, z):  # pragma: no cover - compiled
     """:func:`_yawfree` with selects instead of branches (the same bits)."""
     c, s = _half_angle_sel(1.0 - 2.0 * (y * y + z * z), 2.0 * (w * z + x * y))
     return (c * w + s * z, c * x + s * y, c * y - s * x, c * z - s * w)
 
 
-@njit(fastmath=False, error_model="numpy", inline="always")
+#: :func:`_err` for the grid pass, where mul-adds may fuse (FMA; ``fastmath={"contract"}``, as
+#: every function of that pass): its sums differ from the unfused ones in the last bits only
+_err_c = njit(fastmath={"contract"}, error_model="numpy", inline="always")(_err.py_func)
+
+
+@njit(fastmath={"contract"}, error_model="numpy", inline="always")
 def _total_pos(w, x, y, z):  # pragma: no cover - compiled
     return 2.0 * atan2_pos(math.sqrt(x * x + y * y + z * z), abs(w))
 
 
-@njit(fastmath=False, error_model="numpy", inline="always")
+@njit(fastmath={"contract"}, error_model="numpy", inline="always")
 def _row(q, k, lo, m, mp, qw, qx, qy, qz):  # pragma: no cover - compiled
     """Sample ``k`` of the settings ``lo:lo+m`` of ``q`` (N, 4, P) into the lane buffers
     (length ``mp``), the pad lanes repeating the last setting."""
@@ -222,7 +229,7 @@ def _row(q, k, lo, m, mp, qw, qx, qy, qz):  # pragma: no cover - compiled
         qz[p] = qz[m - 1]
 
 
-@njit(fastmath=False, error_model="numpy", nogil=True)
+@njit(fastmath={"contract"}, error_model="numpy", nogil=True)
 def _grid_metrics_soa(q, q_ref, mask, want, out, offsets, lo, hi):  # pragma: no cover - compiled
     """The metrics of the settings ``lo:hi`` of ``q`` (N, 4, P), settings innermost, into
     ``out[lo:hi]`` (P, 5) deg and ``offsets[lo:hi]`` rad (see :func:`grid_metrics`); ``q_ref``
@@ -243,6 +250,10 @@ def _grid_metrics_soa(q, q_ref, mask, want, out, offsets, lo, hi):  # pragma: no
     qx = np.empty(mp)
     qy = np.empty(mp)
     qz = np.empty(mp)
+    ew = np.empty(mp)
+    ex = np.empty(mp)
+    ey = np.empty(mp)
+    ez = np.empty(mp)
     cnt = 0
     for k in range(n):
         _row(q, k, lo, m, mp, qw, qx, qy, qz)
@@ -252,35 +263,33 @@ def _grid_metrics_soa(q, q_ref, mask, want, out, offsets, lo, hi):  # pragma: no
             continue
         cnt += 1
         rw, rx, ry, rz = q_ref[k, 0], q_ref[k, 1], q_ref[k, 2], q_ref[k, 3]
+        for p in range(mp):  # the earth-frame error, once for every metric below
+            ew[p], ex[p], ey[p], ez[p] = _err_c(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
         if w_tot:
             for p in range(mp):
-                ew, ex, ey, ez = _err(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
-                t = _total_pos(ew, ex, ey, ez)
+                t = _total_pos(ew[p], ex[p], ey[p], ez[p])
                 s_tot[p] += t * t
         if w_head:
             for p in range(mp):
-                ew, ex, ey, ez = _err(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
-                h = 2.0 * atan2_pos(abs(ez), abs(ew))
+                h = 2.0 * atan2_pos(abs(ez[p]), abs(ew[p]))
                 s_head[p] += h * h
         if w_incl:
             for p in range(mp):
-                ew, ex, ey, ez = _err(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
-                i = 2.0 * atan2_pos(math.sqrt(ex * ex + ey * ey), math.sqrt(ew * ew + ez * ez))
+                i = 2.0 * atan2_pos(math.sqrt(ex[p] * ex[p] + ey[p] * ey[p]), math.sqrt(ew[p] * ew[p] + ez[p] * ez[p]))
                 s_incl[p] += i * i
         if w_al:
             # signed heading error ψ = 2·atan2(e_z, e_w) (e_w >= 0): sin ψ, cos ψ from the half angle
             for p in range(mp):
-                ew, ex, ey, ez = _err(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
-                r2 = ew * ew + ez * ez
-                sn = 2.0 * ew * ez / r2
-                cs = (ew * ew - ez * ez) / r2
+                r2 = ew[p] * ew[p] + ez[p] * ez[p]
+                sn = 2.0 * ew[p] * ez[p] / r2
+                cs = (ew[p] * ew[p] - ez[p] * ez[p]) / r2
                 s_sin[p] += sn if r2 > 0.0 else 0.0
                 s_cos[p] += cs if r2 > 0.0 else 1.0
         if w_free:
             bw, bx, by, bz = _yawfree(rw, rx, ry, rz)
             for p in range(mp):
                 aw, ax, ay, az = _yawfree_sel(qw[p], qx[p], qy[p], qz[p])
-                fw, fx, fy, fz = _err(aw, ax, ay, az, bw, bx, by, bz)
+                fw, fx, fy, fz = _err_c(aw, ax, ay, az, bw, bx, by, bz)
                 f = _total_pos(fw, fx, fy, fz)
                 s_free[p] += f * f
     ok = np.empty(mp, np.bool_)
@@ -298,7 +307,7 @@ def _grid_metrics_soa(q, q_ref, mask, want, out, offsets, lo, hi):  # pragma: no
             _row(q, k, lo, m, mp, qw, qx, qy, qz)
             rw, rx, ry, rz = q_ref[k, 0], q_ref[k, 1], q_ref[k, 2], q_ref[k, 3]
             for p in range(mp):
-                ew, ex, ey, ez = _err(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
+                ew, ex, ey, ez = _err_c(qw[p], qx[p], qy[p], qz[p], rw, rx, ry, rz)
                 c, s = ca[p], sa[p]
                 t = _total_pos(c * ew + s * ez, c * ex + s * ey, c * ey - s * ex, c * ez - s * ew)
                 s_al[p] += t * t
