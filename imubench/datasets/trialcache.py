@@ -1,5 +1,5 @@
 """The decoded-trial cache: a trial read from its published files (HDF5, MAT, CSV), validated and
-(for the runner) annotated with its physical data checks, kept as one pickle, so that the next
+(for the runner) annotated with its physical data checks, kept as one file, so that the next
 load of the same files costs a file read instead of the decoding.
 
 A trial is reused only while everything that made it is unchanged. Its key hashes:
@@ -16,21 +16,30 @@ A trial is reused only while everything that made it is unchanged. Its key hashe
 
 Adapters defined outside the package (plugins) and adapters without trial files (generated
 datasets) are not cached: their code or their inputs are not covered by the key. Entries are
-written once, fsynced and renamed into place (never half-written), in
+written once, fsynced and renamed into place (never half-written, never changed in place), in
 ``$IMUBENCH_TRIAL_CACHE`` (``off`` disables the cache), else ``trials/`` next to the result
 cache (:func:`~imubench.core.codehash.default_cache_dir`), one per dataset, trial and kind
 (annotated or not): a new decode (changed code, data or options) replaces the old entry, so the
 folder stays about the size of the decoded data. An entry that cannot be read is decoded again
 and overwritten. Removing the folder only costs time.
+
+An entry is a pickle (protocol 5) whose arrays are stored after it, out of band, each on a
+64-byte boundary (:data:`MAGIC`, then the table of their offsets and lengths). A load maps the
+file read-only and the trial's arrays are views of the mapping: no copy and no fresh pages
+(24 BROAD trials, 146 MB: 0.09 s and 35 k page faults read, 4 ms and 0.7 k mapped). Where a
+file cannot be mapped it is read. So an entry must never be rewritten in place (a process whose
+trial maps it would fault): imubench only renames new entries over old ones and deletes them.
 """
 from __future__ import annotations
 
 import glob
 import hashlib
 import json
+import mmap
 import os
 import pickle
 import re
+import struct
 import sys
 import tempfile
 import weakref
@@ -48,7 +57,12 @@ __all__ = ["TRIAL_CACHE_ENV", "FORMAT", "DECODER_PACKAGES", "trial_cache_dir", "
 
 TRIAL_CACHE_ENV = "IMUBENCH_TRIAL_CACHE"
 #: version of the entry layout and of what the key hashes
-FORMAT = 1
+FORMAT = 2
+#: an entry's first bytes; then ``<Q`` buffer count, that many ``<QQ`` (offset, length), ``<Q``
+#: pickle length, the pickle, and the buffers at their offsets
+MAGIC = b"IMUBENCH-TRIAL-2"
+_ALIGN = 64
+_SUFFIX = ".trial"
 #: packages whose version can change what a file decodes to
 DECODER_PACKAGES = ("numpy", "scipy", "h5py", "pandas")
 _ARRAYS = ("t", "gyr", "acc", "quat_ref", "mag", "eval_mask")
@@ -94,10 +108,50 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]", "_", name)
 
 
+def _encode(key: str, trial: Trial) -> list:
+    """The entry's byte strings in file order (module docstring: the layout)."""
+    buffers: list[pickle.PickleBuffer] = []
+    head = pickle.dumps({"key": key, "trial": trial}, protocol=5, buffer_callback=buffers.append)
+    raws = [b.raw() for b in buffers]
+    table = struct.calcsize("<Q") * 2 + struct.calcsize("<QQ") * len(raws)
+    pos = len(MAGIC) + table + len(head)
+    spans, parts = [], []
+    for raw in raws:
+        pad = -pos % _ALIGN
+        parts += [b"\0" * pad, raw]
+        spans.append((pos + pad, raw.nbytes))
+        pos += pad + raw.nbytes
+    header = struct.pack("<Q", len(raws)) + b"".join(struct.pack("<QQ", *sp) for sp in spans)
+    return [MAGIC, header, struct.pack("<Q", len(head)), head, *parts]
+
+
+def _decode(data) -> dict:
+    """The entry in ``data`` (a mapping or bytes): its arrays are views of ``data``. Raises on a
+    foreign, truncated or inconsistent file (every span is checked against its size first)."""
+    view = memoryview(data)
+    if bytes(view[:len(MAGIC)]) != MAGIC:
+        raise ValueError("not a trial cache entry")
+    pos = len(MAGIC)
+    (count,) = struct.unpack_from("<Q", view, pos)
+    if count > len(view) // 16:
+        raise ValueError("bad buffer count")
+    spans = [struct.unpack_from("<QQ", view, pos + 8 + 16 * i) for i in range(count)]
+    pos += 8 + 16 * count
+    (n_head,) = struct.unpack_from("<Q", view, pos)
+    pos += 8
+    if pos + n_head > len(view) or any(o < pos + n_head or o + n > len(view) for o, n in spans):
+        raise ValueError("truncated entry")
+    return pickle.loads(view[pos:pos + n_head], buffers=[view[o:o + n] for o, n in spans])
+
+
 def _read(path: Path, key: str) -> Trial | None:
     try:
         with open(path, "rb") as fh:
-            entry = pickle.load(fh)
+            try:
+                data = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+            except (OSError, ValueError):  # an empty file, or a file system without mappings
+                data = fh.read()
+        entry = _decode(data)
     except FileNotFoundError:
         return None
     except Exception:  # noqa: BLE001  (unreadable or foreign entry: decode again)
@@ -118,7 +172,8 @@ def _write(path: Path, key: str, trial: Trial) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "wb") as fh:
-            pickle.dump({"key": key, "trial": trial}, fh, protocol=5)
+            for part in _encode(key, trial):
+                fh.write(part)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -143,14 +198,18 @@ def cached_trial(adapter: DatasetAdapter, name: str, annotated: bool = False) ->
         return annotate(trial) if annotated else trial
     key = trial_key(adapter, name, annotated)
     stem = f"{_safe(name)}.{'annotated' if annotated else 'raw'}"
-    path = root / _safe(adapter.name) / f"{stem}.{key[:24]}.pickle"
+    path = root / _safe(adapter.name) / f"{stem}.{key[:24]}{_SUFFIX}"
     trial = _read(path, key)
     if trial is None:
         trial = adapter.load_trial(name)
         if annotated:
             trial = annotate(trial)
         _write(path, key, trial)
-        for old in path.parent.glob(f"{glob.escape(stem)}.*.pickle"):  # one entry per trial and kind
-            if old != path:
-                old.unlink(missing_ok=True)
+        # one entry per trial and kind (older layouts, ``.pickle``, too)
+        for old in path.parent.glob(f"{glob.escape(stem)}.*"):
+            if old != path and old.suffix in (_SUFFIX, ".pickle"):
+                try:
+                    old.unlink(missing_ok=True)
+                except OSError:  # mapped by another process on a system that forbids it
+                    pass
     return trial

@@ -1,6 +1,7 @@
 """The decoded-trial cache gives back exactly the trial the adapter decodes, and decodes again
 whenever anything that made it changed: the files, the index (trials.json), the options, the
 code, a package version; it is off for plugin adapters and with IMUBENCH_TRIAL_CACHE=off."""
+import mmap
 import os
 import pickle
 
@@ -63,7 +64,7 @@ def test_a_cached_trial_is_the_decoded_trial(cache, broad_root, decodes, annotat
     assert_same(direct, first)
     assert_same(direct, again)
     assert ("data_checks" in again.meta) == annotated
-    assert len(list(cache.rglob("*.pickle"))) == 1
+    assert len(list(cache.rglob("*.trial"))) == 1
 
 
 def test_load_dataset_goes_through_the_cache(cache, broad_root, decodes):
@@ -80,9 +81,9 @@ def test_changed_data_is_decoded_again(cache, broad_root, decodes):
     new = trialcache.cached_trial(get_dataset("broad", broad_root), STEM)
     assert decodes == [STEM, STEM]
     assert not np.array_equal(old.gyr, new.gyr)
-    assert len(list(cache.rglob("*.pickle"))) == 1          # the new decode replaced the old entry
+    assert len(list(cache.rglob("*.trial"))) == 1          # the new decode replaced the old entry
     trialcache.cached_trial(get_dataset("broad", broad_root), STEM, annotated=True)
-    assert len(list(cache.rglob("*.pickle"))) == 2          # one per kind
+    assert len(list(cache.rglob("*.trial"))) == 2          # one per kind
 
 
 def test_a_changed_index_file_is_decoded_again(cache, broad_root, decodes):
@@ -122,18 +123,75 @@ def test_another_data_root_is_another_entry(cache, tmp_path, broad_root):
     assert a.source != b.source and str(other) in b.source
 
 
-def test_an_unreadable_entry_is_decoded_again_and_replaced(cache, broad_root, decodes):
+def _replace(path, data: bytes) -> None:
+    """Put ``data`` at ``path`` as a new file (a loaded trial maps the old one: it must never be
+    truncated in place)."""
+    tmp = path.with_name(path.name + ".new")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+@pytest.mark.parametrize("damage", ["torn", "no header", "bad span", "plain pickle", "empty"])
+def test_an_unreadable_entry_is_decoded_again_and_replaced(cache, broad_root, decodes, damage):
     good = trialcache.cached_trial(get_dataset("broad", broad_root), STEM)
-    entry, = cache.rglob("*.pickle")
-    entry.write_bytes(entry.read_bytes()[:1000])            # torn
+    entry, = cache.rglob("*.trial")
+    raw = entry.read_bytes()
+    n = len(trialcache.MAGIC)
+    _replace(entry, {"torn": raw[:len(raw) - 100], "no header": raw[n:],
+                     "bad span": raw[:n + 8] + (2**62).to_bytes(8, "little") + raw[n + 16:],
+                     "plain pickle": pickle.dumps({"key": "k", "trial": good}), "empty": b""}[damage])
     again = trialcache.cached_trial(get_dataset("broad", broad_root), STEM)
     assert decodes == [STEM, STEM]
     assert_same(good, again)
-    entry.write_bytes(pickle.dumps({"key": "another key", "trial": good}))
     trialcache.cached_trial(get_dataset("broad", broad_root), STEM)
-    assert len(decodes) == 3
+    assert decodes == [STEM, STEM]                           # rewritten whole
+
+
+def test_an_entry_with_another_key_is_decoded_again(cache, broad_root, decodes):
+    good = trialcache.cached_trial(get_dataset("broad", broad_root), STEM)
+    entry, = cache.rglob("*.trial")
+    _replace(entry, b"".join(trialcache._encode("another key", good)))
     trialcache.cached_trial(get_dataset("broad", broad_root), STEM)
-    assert len(decodes) == 3                                 # rewritten
+    assert len(decodes) == 2
+    trialcache.cached_trial(get_dataset("broad", broad_root), STEM)
+    assert len(decodes) == 2
+
+
+MMAP = mmap.mmap  # the type (a test replaces the module's function)
+
+
+def _mapped(arr) -> bool:
+    while isinstance(arr, np.ndarray):
+        arr = arr.base
+    return isinstance(arr, memoryview) and isinstance(arr.obj, MMAP)
+
+
+def test_a_cached_trial_maps_its_entry(cache, broad_root):
+    """The arrays of a trial from the cache are read-only views of the mapped entry, aligned, and
+    stay valid when a new decode replaces and deletes that entry."""
+    first = trialcache.cached_trial(get_dataset("broad", broad_root), STEM)
+    again = trialcache.cached_trial(get_dataset("broad", broad_root), STEM)
+    for f in FIELDS:
+        arr = getattr(again, f)
+        assert _mapped(arr) and arr.ctypes.data % 64 == 0 and not arr.flags.writeable, f
+        with pytest.raises(ValueError):
+            arr.setflags(write=True)
+    entry, = cache.rglob("*.trial")
+    layouts.write_broad(broad_root / "broad", STEM, layouts.motion(285.714, 6.0, seed=6), 285.714)
+    new = trialcache.cached_trial(get_dataset("broad", broad_root), STEM)   # the data changed
+    assert not entry.exists() and not np.array_equal(new.gyr, again.gyr)
+    assert_same(first, again)
+
+
+def test_an_entry_that_cannot_be_mapped_is_read(cache, broad_root, decodes, monkeypatch):
+    first = trialcache.cached_trial(get_dataset("broad", broad_root), STEM)
+
+    def refuse(*a, **k):
+        raise OSError(19, "No such device")
+    monkeypatch.setattr(trialcache.mmap, "mmap", refuse)
+    again = trialcache.cached_trial(get_dataset("broad", broad_root), STEM)
+    assert decodes == [STEM] and not _mapped(again.gyr)
+    assert_same(first, again)
 
 
 def test_off_and_unwritable(monkeypatch, tmp_path, broad_root, decodes):
@@ -164,7 +222,7 @@ def test_plugin_and_generated_datasets_are_not_cached(cache, tmp_path, broad_roo
             return "broad"
     trialcache.cached_trial(Mine(broad_root), STEM)
     trialcache.cached_trial(SyntheticDataset(), "static_tilted_100hz")
-    assert not cache.exists() or not list(cache.rglob("*.pickle"))
+    assert not cache.exists() or not list(cache.rglob("*.trial"))
 
 
 def test_files_are_written_whole(cache, broad_root, monkeypatch):
