@@ -207,6 +207,10 @@ class Estimator:
     #: distributions whose version can change the estimate (beyond numpy and numba, which every
     #: job uses): part of the result cache's key
     packages: ClassVar[tuple[str, ...]] = ()
+    #: whether :meth:`estimate_grid` may run on several trials at once in threads of one process
+    #: (a grid search does so to use every core): true only where its work releases the GIL and
+    #: shares no state between calls (imubench's compiled filters)
+    grid_threads_safe: ClassVar[bool] = False
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)

@@ -24,6 +24,7 @@ import numpy as np
 from ..core.errors import UsageError
 from ..core.fastmetrics import FAST_METRICS, grid_metrics
 from ..core.metrics import METRICS, evaluate
+from ..core.parallel import grid_threads, map_threads
 from ..core.trial import Trial
 from ..estimators.base import get_estimator
 from .grid import expand
@@ -37,7 +38,8 @@ STRATEGY_TITLES = {
     "per_trial": "(c) per-trial optimum (a lower bound: tuned on the trial itself)",
     "loto": "(d) leave-one-trial-out cross-validated setting",
 }
-#: memory for one block of estimates (P × N × 4 float64) in a grid run
+#: memory for the blocks of estimates (P × N × 4 float64) of a grid run at one time (shared by the
+#: trials that run at once)
 BLOCK_BYTES = 256 * 2**20
 
 
@@ -214,8 +216,14 @@ def grid_search(estimator: str, trials: Sequence[Trial], axes: Mapping[str, Sequ
     # the defaults ride along as one more setting of the same call (a grid kernel gives every
     # setting the bits of its own estimate(), tested), so a block is one kernel and one metric pass
     runs = list(settings) + [{}]
-    for j, tr in enumerate(trials):
-        block = max(1, int(BLOCK_BYTES // (tr.n * 32)))
+    # an estimator whose grid work releases the GIL runs whole trials on the grid threads (the
+    # largest first), each trial's settings in one thread (core.parallel.map_threads): the same bits
+    threads = grid_threads() if est.grid_threads_safe and len(trials) > 1 else 1
+    order = sorted(range(len(trials)), key=lambda j: -trials[j].n) if threads > 1 else list(range(len(trials)))
+
+    def one(j: int) -> None:
+        tr = trials[j]
+        block = max(1, int(BLOCK_BYTES // (min(threads, len(trials)) * tr.n * 32)))
         for a in range(0, len(runs), block):
             q = est.estimate_grid([tr], runs[a:a + block])[0]
             e = _errors(tr, q, metrics)
@@ -223,8 +231,15 @@ def grid_search(estimator: str, trials: Sequence[Trial], axes: Mapping[str, Sequ
             errors[a:b, j] = e[:b - a]
             if a + block >= len(runs):
                 default_errors[j] = e[-1]
+
+    finished = []
+
+    def done(i: int, j: int, _: None) -> None:
+        finished.append(j)
         if progress:
-            progress(j + 1, len(trials), tr.key)
+            progress(len(finished), len(trials), trials[j].key)
+
+    map_threads(one, order, threads, done)
     return TuneResult(estimator=est.name, fixed=fixed, axes=axes, settings=settings, trials=[t.key for t in trials],
                       metric=metric, metrics=metrics, errors=errors, default_params=est.get_params(),
                       default_errors=default_errors, elapsed_s=time.perf_counter() - t0)

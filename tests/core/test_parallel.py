@@ -163,3 +163,64 @@ def test_first_calls_from_two_threads_compile_into_the_kernel_cache(monkeypatch,
         t.join()
     assert seen == [str(jit.kernel_cache_dir())] * 2
     assert numba.config.CACHE_DIR == before      # restored after both
+
+
+# -- whole items on threads ------------------------------------------------------------------
+def test_map_threads_keeps_order_reports_in_the_caller_and_runs_chunks_inline():
+    import threading
+    import time
+
+    caller = threading.current_thread()
+    seen, inner = [], []
+
+    def fn(x):
+        time.sleep(0.02 * (3 - x % 3))                       # finish out of order
+        parallel.run_chunks(lambda lo, hi: inner.append((threading.current_thread().name, lo, hi)), 16, 4)
+        return x * x, parallel.grid_threads(), threading.current_thread().name
+
+    out = parallel.map_threads(fn, list(range(6)), 2,
+                               done=lambda i, x, r: seen.append((i, x, threading.current_thread() is caller)))
+    assert [r[0] for r in out] == [x * x for x in range(6)]
+    assert {r[1] for r in out} == {1}                         # threads_here(1) inside every item
+    assert len({r[2] for r in out}) == 2 and all(r[2].startswith("imubench-task") for r in out)
+    assert sorted(i for i, _, _ in seen) == list(range(6)) and all(c for _, _, c in seen)
+    assert all(lo == 0 and hi == 16 for _, lo, hi in inner)   # one chunk: all settings in the item's thread
+    assert {name for name, _, _ in inner} == {r[2] for r in out}
+
+
+def test_map_threads_raises_the_first_failed_item_and_cancels_the_rest():
+    import threading
+    import time
+
+    gate = threading.Event()
+    ran = []
+
+    def fn(x):
+        ran.append(x)
+        if x == 1:
+            gate.wait(5)
+            raise ValueError("item 1")
+        if x == 2:
+            gate.set()
+            raise KeyError("item 2")
+        time.sleep(0.2)
+        return x
+
+    with pytest.raises(ValueError, match="item 1"):       # 2 failed first in time, 1 first in order
+        parallel.map_threads(fn, [1, 2, 3, 4, 5, 6, 7, 8], 2)
+    assert 8 not in ran                                    # not started: cancelled
+
+
+def test_threads_here_is_per_thread_and_restored(monkeypatch):
+    import threading
+
+    monkeypatch.setenv(parallel.THREADS_ENV, "3")
+    seen = []
+    with parallel.threads_here(1):
+        assert parallel.grid_threads() == 1
+        t = threading.Thread(target=lambda: seen.append(parallel.grid_threads()))
+        t.start()
+        t.join()
+        with parallel.threads_here(None):
+            assert parallel.grid_threads() == 1
+    assert seen == [3] and parallel.grid_threads() == 3

@@ -153,6 +153,63 @@ def test_grid_search_equals_single_estimates(trials):
     json.dumps(res.to_dict())
 
 
+@pytest.mark.parametrize("name", ["madgwick", "mahony", "ekf"])
+def test_trials_on_threads_give_the_same_bits_and_report_every_trial(trials, monkeypatch, name):
+    """A compiled filter's grid search runs whole trials on the grid threads (its kernels release
+    the GIL); the errors are those of one thread, bit for bit, and progress counts every trial."""
+    from imubench.core import parallel
+    axis = {"madgwick": "beta=0.02,0.1,0.3", "mahony": "kp=0.3,1.5,3", "ekf": "gyr_noise=0.001,0.01"}[name]
+    assert get_estimator(name).grid_threads_safe
+    runs, calls = {}, {}
+    for threads in ("1", "2", "3"):
+        monkeypatch.setenv(parallel.THREADS_ENV, threads)
+        seen = []
+        runs[threads] = grid_search(name, trials * 2, parse_grid([axis]),
+                                    progress=lambda i, n, key, seen=seen: seen.append((i, n, key)))
+        calls[threads] = seen
+    for threads in ("2", "3"):
+        assert np.array_equal(runs[threads].errors, runs["1"].errors)
+        assert np.array_equal(runs[threads].default_errors, runs["1"].default_errors)
+        assert [c[0] for c in calls[threads]] == list(range(1, 7)) and {c[1] for c in calls[threads]} == {6}
+        assert sorted(c[2] for c in calls[threads]) == sorted(t.key for t in trials * 2)
+
+
+def test_other_estimators_run_their_grids_in_the_calling_thread(trials, monkeypatch):
+    import threading
+
+    from imubench.core import parallel
+    from imubench.estimators.base import Estimator
+    monkeypatch.setenv(parallel.THREADS_ENV, "2")
+    where = []
+    real = Estimator.estimate_grid
+
+    def spy(self, trs, settings):
+        where.append(threading.current_thread() is threading.main_thread())
+        return real(self, trs, settings)
+    monkeypatch.setattr(Estimator, "estimate_grid", spy)
+    assert not get_estimator("vqf").grid_threads_safe
+    grid_search("vqf", trials[:2], {"tau_acc": [2.0, 3.0]})
+    assert where == [True, True]
+    where.clear()
+    grid_search("madgwick", trials[:2], {"beta": [0.05, 0.1]})
+    assert where == [False, False]
+
+
+def test_a_failing_trial_on_a_thread_is_raised(trials, monkeypatch):
+    from imubench.core import parallel
+    from imubench.estimators.base import Estimator
+    monkeypatch.setenv(parallel.THREADS_ENV, "2")
+    real = Estimator.estimate_grid
+
+    def fail_on(self, trs, settings):
+        if trs[0] is trials[1]:
+            raise RuntimeError(f"kernel failed on {trs[0].key}")
+        return real(self, trs, settings)
+    monkeypatch.setattr(Estimator, "estimate_grid", fail_on)
+    with pytest.raises(RuntimeError, match=f"kernel failed on {trials[1].key}"):
+        grid_search("madgwick", trials, {"beta": [0.05, 0.1]})
+
+
 def test_grid_search_validates(trials):
     with pytest.raises(ValueError, match="no parameter"):
         grid_search("madgwick", trials, {"gain": [1.0]})
@@ -261,14 +318,17 @@ def test_tune_from_the_command_line_ends_without_teardown_and_writes_everything(
 def test_close_pools_stops_the_grid_threads():
     import threading
 
+    from imubench.core import parallel
     from imubench.core.parallel import close_pools, run_chunks
 
     seen = []
     run_chunks(lambda lo, hi: seen.append((lo, hi)), 16, 4, threads=2)
     assert sorted(seen) == [(0, 8), (8, 16)]
+    parallel.map_threads(lambda x: x, [1, 2], 2)
     assert any(t.name.startswith("imubench-grid") for t in threading.enumerate())
+    assert any(t.name.startswith("imubench-task") for t in threading.enumerate())
     close_pools()
-    assert not any(t.name.startswith("imubench-grid") for t in threading.enumerate())
+    assert not any(t.name.startswith(("imubench-grid", "imubench-task")) for t in threading.enumerate())
     run_chunks(lambda lo, hi: seen.append((lo, hi)), 16, 4, threads=2)  # a new pool when needed again
     assert len(seen) == 4
     close_pools()

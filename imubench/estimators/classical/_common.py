@@ -256,6 +256,12 @@ class CompiledFilter(Estimator):
     grid_kernel: ClassVar[Callable[..., None] | None] = None
     use_mag: ClassVar[bool] = False
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "grid_threads_safe" not in cls.__dict__:  # the kernels say: compiled with nogil=True
+            kernels = [k for k in (getattr(cls, "kernel", None), cls.grid_kernel) if k is not None]
+            cls.grid_threads_safe = bool(kernels) and all(getattr(k, "options", {}).get("nogil") for k in kernels)
+
     def kernel_row(self, params: Mapping[str, Any]) -> tuple[float, ...]:
         raise NotImplementedError
 

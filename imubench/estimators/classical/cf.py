@@ -27,7 +27,7 @@ from ._common import Q0_STATES, CompiledFilter, exp_half_step
 __all__ = ["ComplementaryFilter", "ComplementaryFilter9D", "cf_kernel"]
 
 
-@njit(fastmath=False)
+@njit(fastmath=False, nogil=True)
 def cf_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
     """Batched CF (see ``_common``); ``params[p] = (tau s, tau_mag s)``; 9D when ``mag``
     has N rows."""

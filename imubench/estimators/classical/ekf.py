@@ -148,7 +148,7 @@ def ekf_filterpy(gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray | None, dt: n
 
 
 # -- the numba twin ---------------------------------------------------------------------------
-@njit(fastmath=False, error_model="numpy")
+@njit(fastmath=False, error_model="numpy", nogil=True)
 def ekf_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
     """Batched EKF twin (see ``_common``); ``params[p] = (gyr_noise rad/s/√Hz, bias_noise
     rad/s/√s, acc_noise m/s², mag_noise µT, bias_sigma0 rad/s)``; 9D when ``mag`` has N rows.

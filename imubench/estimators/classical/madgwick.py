@@ -94,7 +94,7 @@ def madgwick_step(w, x, y, z, gx, gy, gz, ax, ay, az, mx, my, mz, h, beta, mscal
     return w * inv, x * inv, y * inv, z * inv
 
 
-@njit(fastmath=False, error_model="numpy")
+@njit(fastmath=False, error_model="numpy", nogil=True)
 def madgwick_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
     """Batched Madgwick (see ``_common``); ``params[p] = (beta rad/s, mag_ref_scale)``;
     9D when ``mag`` has N rows, 6D when it has none.

@@ -76,7 +76,7 @@ def mahony_step(w, x, y, z, ix, iy, iz, gx, gy, gz, ax, ay, az, mx, my, mz, h, k
     return qw * inv, qx * inv, qy * inv, qz * inv, ix, iy, iz
 
 
-@njit(fastmath=False, error_model="numpy")
+@njit(fastmath=False, error_model="numpy", nogil=True)
 def mahony_kernel(gyr, acc, mag, dt, starts, q0, params, out):  # pragma: no cover - compiled
     """Batched Mahony (see ``_common``); ``params[p] = (Kp 1/s, Ki 1/s²)``; 9D when
     ``mag`` has N rows. The integral state starts at zero in every trial."""
