@@ -390,13 +390,13 @@ m.append(T())
 import imubench.tuning.search as S
 from imubench.estimators.base import Estimator
 spent = {"kernel": 0.0, "metric": 0.0}
-def timed(fn, key):
+def timed(fn, key):  # CPU time of the calling thread: trials run on two threads at once
     def run(*a, **k):
-        t = time.perf_counter()
+        t = time.thread_time()
         try:
             return fn(*a, **k)
         finally:
-            spent[key] += time.perf_counter() - t
+            spent[key] += time.thread_time() - t
     return run
 Estimator.estimate_grid = timed(Estimator.estimate_grid, "kernel")
 S._errors = timed(S._errors, "metric")
@@ -405,8 +405,9 @@ m.append(T())
 names = ["imports (cli, tune, numpy, numba)", "loading 24 BROAD trials (decoded-trial cache)",
          "numba start-up (first cached kernel)", "grid search"]
 rows = [{"phase": n, "wall s": b[0] - a[0], "cpu s": b[1] - a[1]} for n, a, b in zip(names, m[:-1], m[1:])]
-rows += [{"phase": "  of which grid kernels (estimate_grid)", "wall s": spent["kernel"], "cpu s": None},
-         {"phase": "  of which metric pass", "wall s": spent["metric"], "cpu s": None}]
+rows += [{"phase": "  of which grid kernels (estimate_grid, CPU of both threads)", "wall s": None,
+          "cpu s": spent["kernel"]},
+         {"phase": "  of which metric pass (CPU of both threads)", "wall s": None, "cpu s": spent["metric"]}]
 print(json.dumps(rows))
 """
 
@@ -436,9 +437,10 @@ def tune_wall(repeats: int) -> tuple[list[dict], list[dict]]:
         phases.append(json.loads(out.strip().splitlines()[-1]))
     rows = [{"command": "imubench " + " ".join(_TUNE_ARGS), "grid threads": int(k), "runs": len(v),
              "median wall s": statistics.median(v), "min wall s": min(v)} for k, v in walls.items()]
-    breakdown = [{"phase": r["phase"], "median wall s": statistics.median(p[i]["wall s"] for p in phases),
-                  "median cpu s": (statistics.median(p[i]["cpu s"] for p in phases) if r["cpu s"] is not None
-                                   else None)} for i, r in enumerate(phases[0])]
+    med = lambda i, k: (statistics.median(p[i][k] for p in phases)  # noqa: E731
+                        if phases[0][i][k] is not None else None)
+    breakdown = [{"phase": r["phase"], "median wall s": med(i, "wall s"), "median cpu s": med(i, "cpu s")}
+                 for i, r in enumerate(phases[0])]
     return rows, breakdown
 
 
@@ -495,11 +497,24 @@ def run(quick: bool = False) -> dict:
         "before, 6D calls passed a writable empty magnetometer, 9D the trial's read-only one, so the same kernel "
         "was compiled and loaded twice), BROAD's trials.json is read once per load instead of once per trial "
         "and the reference quaternions are normalised in one pass (identical trials).",
+        "`imubench tune` runs whole trials on the grid threads, the largest first, each trial's 31 settings in one "
+        "chunk (imubench.core.parallel.map_threads; estimators whose kernels release the GIL, "
+        "Estimator.grid_threads_safe), where before each trial's settings were split 16 + 15 over the two threads: "
+        "the vector loops over settings stay twice as long (measured apart on BROAD 01-03, one thread: grid kernel "
+        "8.5 ns per update at 32 settings against 10.1 at 16; metric pass 10.3 ns per sample and setting against "
+        "16.7). Grid search, same process, after a warm-up: 0.54-0.79 s -> 0.44-0.50 s (2026-12-24, same bits, "
+        "tested for 1, 2 and 3 threads).",
+        "`imubench tune`'s metric pass computes each sample's error quaternion once for all the metrics asked for "
+        "and lets multiplies and adds fuse (fastmath 'contract' only: FMA): 1.29x on one thread (BROAD 01-09, "
+        "0.182 -> 0.141 s, measured apart), values within 5.3e-15 deg of before (the 'max |Δ| deg' column of the "
+        "metric-pass table compares with the previous pass).",
         "`imubench tune` loads its trials through the decoded-trial cache (imubench.datasets.trialcache; the "
-        "first, untimed run fills it): 24 BROAD trials in about 0.2 s instead of 1.6 s of HDF5/MAT decoding and "
-        "validation. What is left is mostly fixed: numba's start-up (in a new interpreter, importing numba and "
-        "calling one trivial cached function cost 0.40-0.70 s and 0.46-0.90 s here), then the grid kernels and "
-        "the metric pass, which read and write the (N, 4, 30) output (2.5 GB for 24 trials).",
+        "first, untimed run fills it), whose entries a load now maps instead of reading: the trials' arrays are "
+        "views of the page cache (24 BROAD trials, 146 MB: 0.09 s and 35 k page faults read, 4 ms and 0.7 k "
+        "mapped; with the key checks, the loading phase above), against 1.6 s of HDF5/MAT decoding and "
+        "validation without the cache. What is left is mostly fixed: numba's start-up (in a new interpreter, "
+        "importing numba and calling one trivial cached function cost 0.40-0.70 s and 0.46-0.90 s here), then "
+        "the grid kernels and the metric pass, which read and write the (N, 4, 30) output (2.5 GB for 24 trials).",
         "`imubench tune` raises glibc's mmap and trim thresholds (imubench.training.memory.tune_malloc), so each "
         "trial's ~100 MB (N, 4, P) grid block reuses freed memory instead of faulting in new pages (measured "
         "apart, under load: minor faults 79k -> 60k, system time 1.00 -> 0.78 s; same output, tested).",
