@@ -2,6 +2,7 @@
 local BROAD and RepoIMU trials; 1 vs 2 worker processes, cold vs warm cache; linear scaling."""
 from __future__ import annotations
 
+import json
 import os
 import statistics
 import subprocess
@@ -124,10 +125,11 @@ def run(quick: bool = False) -> dict:
                 out = Path(tmp) / (f"cold{key}" if i == 0 else f"cold{key}-{i}")
                 r = timed_run(base + ["-j", str(jobs), "--out", str(out)], run_env)
                 r["job_s"] = float(pd.read_csv(out / "metrics.csv")["duration_s"].sum())
+                phases = json.loads((out / "manifest.json").read_text())["phases_s"]
+                r["pool_s"], r["first_s"] = phases["computing"], phases["first_result"]
                 cold[key].append(r)
-        results = {key: {"wall_s": statistics.median(r["wall_s"] for r in runs),
-                         "job_s": statistics.median(r["job_s"] for r in runs),
-                         "peak_rss_mib": max(r["peak_rss_mib"] for r in runs)} for key, runs in cold.items()}
+        results = {key: {k: statistics.median(r[k] for r in runs) for k in ("wall_s", "job_s", "pool_s", "first_s")}
+                   | {"peak_rss_mib": max(r["peak_rss_mib"] for r in runs)} for key, runs in cold.items()}
         pair_ratios = [a["wall_s"] / b["wall_s"] for a, b in zip(cold[1], cold[2], strict=True)]
         spawn_ratios = [a["wall_s"] / b["wall_s"] for a, b in zip(cold["2s"], cold[2], strict=True)]
         # warm: the first 2-worker run again (none is started: every job is cached), so its metrics.csv
@@ -140,7 +142,10 @@ def run(quick: bool = False) -> dict:
         for key, label in ((1, 1), (2, 2), ("2s", "2, spawned (before)")):
             rows.append({"workers": label, "cold wall (s)": results[key]["wall_s"],
                          "peak RSS cold (MiB)": results[key]["peak_rss_mib"],
-                         "estimate() s, sum over jobs": round(results[key]["job_s"], 2)})
+                         "estimate() s, sum over jobs": round(results[key]["job_s"], 2),
+                         "pool phase (s)": round(results[key]["pool_s"], 2),
+                         "to the first result (s)": round(results[key]["first_s"], 2),
+                         "outside the pool (s)": round(results[key]["wall_s"] - results[key]["pool_s"], 2)})
         speedup = results[1]["wall_s"] / results[2]["wall_s"]
         warm_s = sorted(w["wall_s"] for w in warm_walls)
         warm_median = warm_s[len(warm_s) // 2]
@@ -169,6 +174,8 @@ def run(quick: bool = False) -> dict:
           f"{results[2]['wall_s']:.2f} s, medians of {pairs}; pairs {', '.join(f'{x:.2f}' for x in pair_ratios)})",
           flush=True)
     slowdown = results[2]["job_s"] / results[1]["job_s"]
+    pool_ratio = results[1]["pool_s"] / results[2]["pool_s"]
+    outside = [results[k]["wall_s"] - results[k]["pool_s"] for k in (1, 2)]
     serial = results[1]["wall_s"] - results[1]["job_s"]
     fork_gain = results["2s"]["wall_s"] / results[2]["wall_s"]
     return {
@@ -195,6 +202,15 @@ def run(quick: bool = False) -> dict:
                   "planning, the fork server's start-up, trial loading, metrics, cache writes, tables, "
                   "boxplots), and the parent's part of it (start-up, planning, the tables and boxplots after "
                   "the last job) does not shrink with more workers",
+                  f"the ceiling, from the manifests of the same runs (phases_s: 'computing' is the pool phase, "
+                  f"from the first task submitted to the last result): the pool phase alone scales "
+                  f"{pool_ratio:.2f}x ({results[1]['pool_s']:.2f} / {results[2]['pool_s']:.2f} s), and it includes "
+                  f"the workers' start, which is serial in both runs (first result after "
+                  f"{results[1]['first_s']:.2f} / {results[2]['first_s']:.2f} s: the fork server's interpreter, "
+                  f"imports and numba start-up, then the first trial's jobs); outside it the parent spends "
+                  f"{outside[0]:.2f} / {outside[1]:.2f} s (interpreter, imports, planning, metrics, tables, "
+                  f"boxplots), the same with any number of workers. So even with nothing outside the pool the "
+                  f"2-worker run could not be more than {pool_ratio:.2f}x faster here",
                   f"lever, warm workers (runner/executors.pool_context): 2 workers forked from a fork server that "
                   f"imported the job modules and initialised numba once, against 2 spawned workers that each "
                   f"do it (IMUBENCH_START_METHOD=spawn, the pool before): {results[2]['wall_s']:.2f} s against "

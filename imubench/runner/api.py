@@ -370,11 +370,14 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
             progress(len(rows), len(jobs), sum(r["status"] == "failed" for r in rows.values()))
 
     report(list(rows.values()))
+    t_pool = time.perf_counter()
+    phases = {"planning": t_pool - t0}
     stream = execute(config.executor, order, context, jobs=config.jobs,
                      scheduler=config.scheduler, timeout=config.timeout)
     try:
         with _stop_on_signals():
             for group_rows in stream:
+                phases.setdefault("first_result", time.perf_counter() - t_pool)
                 report(group_rows)
     except (KeyboardInterrupt, ExecutorLost) as exc:
         stream.close()  # stops the workers
@@ -395,14 +398,19 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
             rows[job.job_id] = failed_row(job, "no result returned by the executor (worker lost)")
     if uncached:
         manifest["notes"].append(f"{len(uncached)} computed result(s) could not be written to the cache")
+    t_last = time.perf_counter()
+    if order:
+        phases["computing"] = t_last - t_pool
     import pandas as pd
 
     df = pd.DataFrame([rows[j.job_id] for j in jobs])
     df = order_columns(df)
     save(write_metrics, run_dir, df)
+    t_end = time.perf_counter()
+    phases["writing"] = t_end - t_last
     manifest.update(status="complete", finished=_dt.datetime.now().isoformat(timespec="seconds"),
-                    wall_s=round(time.perf_counter() - t0, 3), jobs_failed=int((df["status"] == "failed").sum()),
-                    jobs_cached=int(df["cached"].sum()))
+                    wall_s=round(t_end - t0, 3), phases_s={k: round(v, 3) for k, v in phases.items()},
+                    jobs_failed=int((df["status"] == "failed").sum()), jobs_cached=int(df["cached"].sum()))
     save(write_manifest, run_dir, manifest)
     df.attrs["run_dir"] = str(run_dir)
     df.attrs["cache_dir"] = cache_dir if config.cache else None  # the shared cache (plots are kept there too)

@@ -111,7 +111,11 @@ COLUMN_NAMES: tuple[str, ...] = tuple(c.name for c in COLUMNS)
 class Manifest(TypedDict, total=False):
     """``manifest.json``: what ran, with what, on what (``status``: running, interrupted, failed
     — ``error`` says why —, complete); ``notes``: clean-ups made on the way (corrupt cache
-    entries ignored, cache writes that failed, a stale lock taken over)."""
+    entries ignored, cache writes that failed, a stale lock taken over); ``wall_s`` and
+    ``phases_s`` (wall seconds of: ``planning`` — cache look-ups —, then, when jobs were left to
+    compute, ``first_result`` — the workers' start and the first trial's jobs — and ``computing``
+    — until the last result —, and ``writing`` the tables after it), from the start of the run
+    (after the command's imports) to the manifest's last write."""
 
     imubench_run: int
     run_id: str
@@ -131,6 +135,7 @@ class Manifest(TypedDict, total=False):
     jobs_failed: int
     jobs_cached: int
     wall_s: float
+    phases_s: dict[str, float]
     error: str
     notes: list[str]
 
@@ -179,7 +184,7 @@ _MANIFEST_TYPES: dict[str, type | tuple[type, ...]] = {
     "imubench_run": int, "run_id": str, "status": str, "started": str, "finished": str, "command": list,
     "resumed": list, "config": dict, "environment": dict, "estimators": dict, "trials": dict, "seeds": dict,
     "n_jobs": int, "jobs_done": int, "jobs_failed": int, "jobs_cached": int, "wall_s": (int, float), "error": str,
-    "notes": list, "interrupted_by": str,
+    "notes": list, "interrupted_by": str, "phases_s": dict,
 }
 assert set(_MANIFEST_TYPES) == set(Manifest.__annotations__)
 

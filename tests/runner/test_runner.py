@@ -87,6 +87,23 @@ def test_cache_second_run_computes_nothing_and_param_change_recomputes_only_it(t
     assert not third.loc[third.estimator_name == "madgwick", "cached"].any()
 
 
+def test_the_manifest_says_where_the_wall_time_went(tmp_path):
+    """phases_s: planning, the first result, computing and writing, in seconds, that add up to
+    wall_s; a run whose every job is cached has no computing phase; read_manifest accepts it."""
+    from imubench.runner.rundir import read_manifest
+    kw = dict(estimators="madgwick,gyro", datasets="synthetic", trials=FAST, executor="process", jobs=2,
+              cache_dir=tmp_path / "cache")
+    imubench.run(out=tmp_path / "cold", **kw)
+    imubench.run(out=tmp_path / "warm", **kw)
+    cold, warm = (read_manifest(tmp_path / d) for d in ("cold", "warm"))
+    ph = cold["phases_s"]
+    assert list(ph) == ["planning", "first_result", "computing", "writing"]
+    assert all(v >= 0 for v in ph.values()) and ph["first_result"] <= ph["computing"]
+    assert ph["planning"] + ph["computing"] + ph["writing"] == pytest.approx(cold["wall_s"], abs=0.01)
+    assert list(warm["phases_s"]) == ["planning", "writing"]
+    assert warm["phases_s"]["planning"] + warm["phases_s"]["writing"] == pytest.approx(warm["wall_s"], abs=0.01)
+
+
 def test_failures_are_isolated(tmp_path, broken_estimators):
     df = imubench.run(estimators=broken_estimators + ["madgwick"], datasets="synthetic", trials="static_tilted_100hz",
                       executor="serial", out=tmp_path / "f")
