@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 import threading
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from contextlib import contextmanager
 from typing import Any, TypeVar
 
@@ -124,7 +124,7 @@ def map_threads(fn: Callable[[T], Any], items: Sequence[T], threads: int,
     index = {f: i for i, f in enumerate(futures)}
     pending = set(futures)
     while pending:
-        finished, pending = wait(pending, return_when=FIRST_EXCEPTION)
+        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
         if any(f.exception() is not None for f in finished):
             for f in pending:
                 f.cancel()

@@ -188,6 +188,19 @@ def test_map_threads_keeps_order_reports_in_the_caller_and_runs_chunks_inline():
     assert {name for name, _, _ in inner} == {r[2] for r in out}
 
 
+def test_map_threads_reports_each_item_as_it_finishes():
+    """``done`` runs while other items still run (a progress display moves per item)."""
+    import threading
+
+    first_reported = threading.Event()
+
+    def fn(x):
+        return True if x == 0 else first_reported.wait(10)
+
+    out = parallel.map_threads(fn, [0, 1], 2, done=lambda i, x, r: first_reported.set() if x == 0 else None)
+    assert out == [True, True]
+
+
 def test_map_threads_raises_the_first_failed_item_and_cancels_the_rest():
     import threading
     import time
