@@ -123,16 +123,21 @@ def map_threads(fn: Callable[[T], Any], items: Sequence[T], threads: int,
     futures = [pool.submit(task, x) for x in items]
     index = {f: i for i, f in enumerate(futures)}
     pending = set(futures)
-    while pending:
-        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-        if any(f.exception() is not None for f in finished):
-            for f in pending:
-                f.cancel()
-            wait(pending)
-            break
-        for f in sorted(finished, key=index.get):
-            if done:
-                done(index[f], items[index[f]], f.result())
+    try:
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            if any(f.exception() is not None for f in finished):
+                for f in pending:
+                    f.cancel()
+                wait(pending)
+                break
+            for f in sorted(finished, key=index.get):
+                if done:
+                    done(index[f], items[index[f]], f.result())
+    except BaseException:  # Ctrl-C, or ``done`` raised: start nothing more
+        for f in futures:
+            f.cancel()
+        raise
     for f in futures:
         if f.done() and not f.cancelled() and f.exception() is not None:
             raise f.exception()

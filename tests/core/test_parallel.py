@@ -224,6 +224,25 @@ def test_map_threads_raises_the_first_failed_item_and_cancels_the_rest():
     assert 8 not in ran                                    # not started: cancelled
 
 
+def test_map_threads_starts_nothing_more_when_the_caller_is_interrupted():
+    import time
+
+    ran = []
+
+    def fn(x):
+        ran.append(x)
+        time.sleep(0.05)
+        return x
+
+    def interrupt(i, x, r):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        parallel.map_threads(fn, list(range(20)), 2, done=interrupt)
+    time.sleep(0.3)
+    assert len(ran) <= 4
+
+
 def test_threads_here_is_per_thread_and_restored(monkeypatch):
     import threading
 
