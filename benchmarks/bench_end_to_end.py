@@ -99,7 +99,7 @@ def run(quick: bool = False) -> dict:
         datasets, trials, extra = "broad,repoimu", None, ["--data-root", str(root)]
     base = ["-e", ",".join(ests), "-d", datasets, *extra] + (["-t", trials] if trials else [])
     reps = 1 if quick else 5
-    pairs = 1 if quick else 3
+    pairs = 1 if quick else 5
     rows, scaling, warm_walls = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         # first, a run on a machine that never saw the data: no remembered hashes, no decoded trials

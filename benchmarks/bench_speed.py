@@ -427,7 +427,7 @@ def tune_wall(repeats: int) -> tuple[list[dict], list[dict]]:
     subprocess.run(cmd, check=True, capture_output=True, env=env["2"])          # warm numba's cache
     walls: dict[str, list[float]] = {"1": [], "2": []}
     phases = []
-    for _ in range(max(1, repeats - 2)):
+    for _ in range(repeats):
         for k in ("1", "2"):
             t0 = time.perf_counter()
             subprocess.run(cmd, check=True, capture_output=True, env=env[k])
