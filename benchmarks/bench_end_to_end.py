@@ -209,8 +209,11 @@ def run(quick: bool = False) -> dict:
                   f"{results[1]['first_s']:.2f} / {results[2]['first_s']:.2f} s: the fork server's interpreter, "
                   f"imports and numba start-up, then the first trial's jobs); outside it the parent spends "
                   f"{outside[0]:.2f} / {outside[1]:.2f} s (interpreter, imports, planning, metrics, tables, "
-                  f"boxplots), the same with any number of workers. So even with nothing outside the pool the "
-                  f"2-worker run could not be more than {pool_ratio:.2f}x faster here",
+                  f"boxplots), the same with any number of workers. "
+                  + (f"For 1.8x with these pool phases, the part outside the pool would have to be at most "
+                     f"{(results[1]['pool_s'] - 1.8 * results[2]['pool_s']) / 0.8:.2f} s in both runs"
+                     if pool_ratio > 1.8 else
+                     "So even with nothing outside the pool the 2-worker run could not reach 1.8x here"),
                   f"lever, warm workers (runner/executors.pool_context): 2 workers forked from a fork server that "
                   f"imported the job modules and initialised numba once, against 2 spawned workers that each "
                   f"do it (IMUBENCH_START_METHOD=spawn, the pool before): {results[2]['wall_s']:.2f} s against "
