@@ -23,10 +23,11 @@ import hashlib
 import json
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+
+from .atomic import atomic_write_text
 
 __all__ = ["PACKAGE_DIR", "UPPER_UNITS", "CACHE_ENV", "HASH_MEMO_ENV", "RACY_NS", "default_cache_dir",
            "memo_path", "HashMemo", "hash_memo", "in_package", "source_files", "source_hash", "code_hash",
@@ -126,20 +127,11 @@ class HashMemo:
             entries = dict(list(entries.items())[-MAX_ENTRIES:])
         text = json.dumps({"imubench_hash_memo": MEMO_FORMAT, "sha256": _entries_checksum(entries),
                            "entries": entries})
-        tmp = None
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp")
-            with os.fdopen(fd, "w") as fh:
-                fh.write(text)
-            os.replace(tmp, self.path)
-            tmp = None
+            atomic_write_text(self.path, text, durable=False)  # its checksum catches a torn file
             self._new = {}
         except OSError:
             pass
-        finally:
-            if tmp is not None and os.path.exists(tmp):
-                os.unlink(tmp)
 
 
 _MEMOS: dict[Path, HashMemo] = {}

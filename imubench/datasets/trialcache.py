@@ -41,11 +41,11 @@ import pickle
 import re
 import struct
 import sys
-import tempfile
 import weakref
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from ..core.atomic import atomic_write_with
 from ..core.codehash import code_hash, default_cache_dir, file_sha256, in_package
 from ..core.trial import Trial
 from ..core.versions import package_version
@@ -167,22 +167,16 @@ def _read(path: Path, key: str) -> Trial | None:
 
 
 def _write(path: Path, key: str, trial: Trial) -> None:
-    tmp = None
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        with os.fdopen(fd, "wb") as fh:
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
             for part in _encode(key, trial):
                 fh.write(part)
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
-        tmp = None
+    try:
+        atomic_write_with(path, write)
     except OSError:
         pass  # a cache that cannot be written only costs time
-    finally:
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def cached_trial(adapter: DatasetAdapter, name: str, annotated: bool = False) -> Trial:

@@ -9,6 +9,7 @@ import numpy as np
 import published_layouts as layouts
 import pytest
 
+from imubench.core.atomic import atomic_write_bytes
 from imubench.datasets import get_dataset, trialcache
 from imubench.datasets.broad import BroadDataset
 from imubench.datasets.consistency import annotate
@@ -126,9 +127,7 @@ def test_another_data_root_is_another_entry(cache, tmp_path, broad_root):
 def _replace(path, data: bytes) -> None:
     """Put ``data`` at ``path`` as a new file (a loaded trial maps the old one: it must never be
     truncated in place)."""
-    tmp = path.with_name(path.name + ".new")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    atomic_write_bytes(path, data, durable=False)
 
 
 @pytest.mark.parametrize("damage", ["torn", "no header", "bad span", "plain pickle", "empty"])
