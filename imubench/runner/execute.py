@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import threading
 import time
@@ -19,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.atomic import atomic_write_with
 from ..core.checks import all_finite, row_norms
 from ..core.fastmetrics import evaluate_fast
 from ..core.metrics import METRICS
@@ -196,11 +196,10 @@ def _run_one(job: Job, trial: Trial, fingerprint: str, cache: ResultCache | None
             raise ValueError(problem)
         result.update({"status": "ok", "error": "", "duration_s": duration, **evaluate_fast(trial, q)})
         if estimates_dir is not None and job.save_estimate:
-            out = estimates_dir / job.trial.dataset / job.trial.name
-            out.mkdir(parents=True, exist_ok=True)
-            tmp = out / f".{job.job_id}.tmp.npz"
-            np.savez_compressed(tmp, t=trial.t, quat=q, estimator=job.estimator.label)
-            os.replace(tmp, out / f"{job.job_id}.npz")
+            def write(tmp: str) -> None:
+                with open(tmp, "wb") as fh:  # a file object: numpy adds no ".npz" to its name
+                    np.savez_compressed(fh, t=trial.t, quat=q, estimator=job.estimator.label)
+            atomic_write_with(estimates_dir / job.trial.dataset / job.trial.name / f"{job.job_id}.npz", write)
     except Exception as exc:  # noqa: BLE001 - failure isolation: any error marks only this cell
         reason = f"{type(exc).__name__}: {exc}"
         if not isinstance(exc, (JobTimeout, ValueError)):

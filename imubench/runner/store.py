@@ -3,9 +3,10 @@
 Every file of a run directory (its layout: :mod:`imubench.runner.rundir`) and of the cache is
 written to a temporary name and renamed (:mod:`imubench.core.atomic`, re-exported here), so no
 half-written file is ever read as a result; files get the mode the umask allows (not
-``mkstemp``'s 0600). A write that fails raises ``OSError`` naming the file it was writing. Run-directory files are fsynced before the rename; cache entries
-are not (one fsync per job cost 0.65 s over the classical suite): after a power loss a torn
-entry fails its checksum and is recomputed.
+``mkstemp``'s 0600). A write that fails raises ``OSError`` naming the file it was writing.
+Run-directory files are fsynced before the rename; cache entries are not (one fsync per job
+cost 0.65 s over the classical suite): after a power loss a torn entry fails its checksum and
+is recomputed.
 
 A cache entry is ``{"imubench_cache": 1, "key": KEY, "sha256": CHECKSUM, "result": {...}}``, the
 checksum over the key and the result; an entry that does not verify is ignored (recomputed) and
