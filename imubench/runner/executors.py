@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -24,7 +25,8 @@ from ..core.errors import UsageError
 from .execute import failed_row, run_jobs
 from .plan import Job
 
-__all__ = ["EXECUTORS", "ExecutorLost", "START_METHOD_ENV", "execute", "default_jobs", "pool_context", "start_method"]
+__all__ = ["EXECUTORS", "ExecutorLost", "START_METHOD_ENV", "execute", "default_jobs", "pool_context", "start_method",
+           "start_pool_server", "stop_unused_server"]
 
 EXECUTORS = ("serial", "process", "dask")
 Rows = list[dict[str, Any]]
@@ -93,6 +95,48 @@ def pool_context() -> mp.context.BaseContext:
     return mp.get_context("forkserver" if _SERVER_STATE[0] == state else "spawn")
 
 
+#: whether this process made a process pool (the fork server started ahead of it then serves it)
+_POOLS_MADE: list[bool] = []
+
+
+def start_pool_server() -> bool:
+    """Start the pool's fork server now, before the run is planned: it imports the job modules
+    and initialises numba (:mod:`imubench.runner.warm`, ~0.8 s of CPU) on a second CPU while
+    this process plans, instead of after. Only where the pool would fork from it (Linux, the
+    ``forkserver`` start method, no other code's server) and when this process may use two CPUs
+    or more. Returns whether it started one; a run that then computes nothing stops it
+    (:func:`stop_unused_server`)."""
+    if default_jobs() < 2 or start_method() != "forkserver" or _SERVER_STATE:
+        return False
+    ctx = pool_context()
+    if ctx.get_start_method() != "forkserver":
+        return False
+    from multiprocessing import forkserver
+
+    forkserver.ensure_running()
+    return True
+
+
+def stop_unused_server() -> None:
+    """Stop the fork server :func:`start_pool_server` started when no pool of this process used
+    it (every job came from the cache): it is killed, not left to finish its imports on a CPU
+    and to hold this process's terminal or pipe open after it exits."""
+    if _POOLS_MADE or not _SERVER_STATE:
+        return
+    from multiprocessing import forkserver
+
+    server = getattr(forkserver, "_forkserver", None)
+    pid = getattr(server, "_forkserver_pid", None)
+    if pid is None or not hasattr(server, "_stop"):
+        return
+    try:
+        os.kill(pid, signal.SIGKILL)
+    except OSError:  # gone already
+        pass
+    server._stop()  # reaps it and forgets it: a later pool of this process starts a new one
+    _SERVER_STATE.clear()
+
+
 def _job_text(job: Job) -> str:
     return f"{job.estimator.label} on {job.trial.key}"
 
@@ -140,6 +184,7 @@ def _process(groups: list[list[Job]], context: dict, jobs: int | None = None, **
         broken: list[list[Job]] = []
         for batch in batches:
             pool = ProcessPoolExecutor(max_workers=workers, mp_context=pool_context())
+            _POOLS_MADE.append(True)
             try:
                 futures = {pool.submit(run_jobs, g, context): g for g in batch}
                 for fut in as_completed(futures):

@@ -178,3 +178,56 @@ def test_an_estimator_class_of_the_main_module_reaches_the_workers(tmp_path, how
     res = subprocess.run([*cmd, str(tmp_path / "out")], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout.strip().splitlines()[-1] == "['ok', 'ok'] ['', '']", res.stdout + res.stderr[-2000:]
+
+
+_EARLY_SERVER = '''
+import os
+import sys
+from multiprocessing import forkserver
+
+import imubench
+from imubench.runner import executors
+
+if __name__ == "__main__":
+    assert executors.start_pool_server()
+    pid = forkserver._forkserver._forkserver_pid
+    df = imubench.run("madgwick", "synthetic", trials="static_tilted_100hz,slow_rotation_50hz", jobs=2,
+                      out=sys.argv[1], cache_dir=sys.argv[2])
+    executors.stop_unused_server()
+    alive = forkserver._forkserver._forkserver_pid == pid and os.waitpid(pid, os.WNOHANG) == (0, 0)
+    print(int(df["cached"].sum()), "alive" if alive else "stopped", executors._SERVER_STATE != [])
+'''
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the fork server is used on Linux only")
+@pytest.mark.skipif(executors.default_jobs() < 2, reason="the fork server starts early only with 2 CPUs or more")
+def test_a_fork_server_started_before_planning_serves_the_pool_and_is_stopped_when_unused(tmp_path):
+    """``start_pool_server`` (the CLI's first step) starts the server the run's pool then forks
+    its workers from (the same process: no second server); a run served from the cache made no
+    pool, and ``stop_unused_server`` kills the server and forgets it."""
+    (tmp_path / "early.py").write_text(_EARLY_SERVER)
+    cache = tmp_path / "cache"
+    outs = []
+    for k in range(2):
+        res = subprocess.run([sys.executable, "early.py", str(tmp_path / f"out{k}"), str(cache)], cwd=tmp_path,
+                             capture_output=True, text=True, timeout=300)
+        assert res.returncode == 0, res.stderr[-2000:]
+        outs.append(res.stdout.strip().splitlines()[-1])
+    assert outs == ["0 alive True", "2 stopped False"]
+
+
+def test_the_run_command_starts_the_pool_server_first_only_for_a_process_pool(monkeypatch, tmp_path):
+    from click.testing import CliRunner
+
+    from imubench.cli import main
+    from imubench.cli import run as run_module
+
+    calls = []
+    monkeypatch.setattr(run_module, "start_pool_server", lambda: calls.append("start"))
+    monkeypatch.setattr(run_module, "stop_unused_server", lambda: calls.append("stop"))
+    for k, executor in enumerate(([], ["--executor", "serial"], ["--executor", "process"])):
+        calls.clear()
+        res = CliRunner().invoke(main, ["run", "-q", "-e", "gyro", "-d", "synthetic", "-t", "static_tilted_100hz",
+                                        "--no-cache", "--out", str(tmp_path / f"r{k}"), *executor])
+        assert res.exit_code == 0, res.output
+        assert (calls[:1] == ["start"]) == (executor[1:] != ["serial"]) and calls[-1] == "stop", (executor, calls)
