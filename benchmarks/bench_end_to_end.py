@@ -158,15 +158,21 @@ def run(quick: bool = False) -> dict:
         factors = (1, 2) if quick else (1, 2, 4)
         for k in factors:
             copies = ",".join(str(i) for i in range(k))
-            env["IMUBENCH_CACHE"] = str(Path(tmp) / f"scale{k}")
-            # the sweep command repeats every trial k times through the no-op `copy` transform
-            cmd = [str(Path(sys.executable).with_name("imubench")), "sweep", *base, "--vary", f"copy={copies}",
-                   "-j", "2", "--out", str(Path(tmp) / f"scale{k}")]
-            t0 = time.perf_counter()
-            subprocess.run(cmd, env=env, check=True, capture_output=True)
-            wall = time.perf_counter() - t0
-            scaling.append({"data": f"{k}x", "wall (s)": round(wall, 2),
-                            "wall / (1x wall)": None, "ideal": k})
+            walls = {}
+            # the largest workload also with 1 worker (run first, then 2): how the 2-worker speed-up
+            # grows once the fixed start-up and report are a smaller part of the run
+            for jobs in (1, 2) if k == factors[-1] else (2,):
+                env["IMUBENCH_CACHE"] = str(Path(tmp) / f"scale{k}-{jobs}")
+                # the sweep command repeats every trial k times through the no-op `copy` transform
+                cmd = [str(Path(sys.executable).with_name("imubench")), "sweep", *base, "--vary", f"copy={copies}",
+                       "-j", str(jobs), "--out", str(Path(tmp) / f"scale{k}-{jobs}")]
+                t0 = time.perf_counter()
+                subprocess.run(cmd, env=env, check=True, capture_output=True)
+                walls[jobs] = time.perf_counter() - t0
+            scaling.append({"data": f"{k}x", "wall (s)": round(walls[2], 2),
+                            "wall / (1x wall)": None, "ideal": k,
+                            "wall, 1 worker (s)": round(walls[1], 2) if 1 in walls else None,
+                            "1 worker / 2 workers": round(walls[1] / walls[2], 2) if 1 in walls else None})
         for r in scaling:
             r["wall / (1x wall)"] = round(r["wall (s)"] / scaling[0]["wall (s)"], 2)
     print(f"warm re-run: {warm_median:.3f} s wall (median of {reps}; min {warm_s[0]:.3f} s)", flush=True)
@@ -190,6 +196,7 @@ def run(quick: bool = False) -> dict:
         "speedup_2_workers": round(speedup, 2), "warm_wall_s": warm_median,
         "forkserver_vs_spawn_2_workers": round(fork_gain, 2),
         "tables": {"Wall time and memory": rows, "Scaling (2 workers, trials repeated)": scaling},
+        "speedup_2_workers_largest": scaling[-1]["1 worker / 2 workers"],
         "notes": [f"speed-up with 2 workers (cold): {speedup:.2f}x (target >= 1.8x), the medians of {pairs} runs each "
                   f"in alternation (the pairs' own ratios: {', '.join(f'{x:.2f}' for x in pair_ratios)})",
                   f"what bounds it, measured in the same runs: the jobs' estimate() calls (column 'estimate() s, "
@@ -214,6 +221,10 @@ def run(quick: bool = False) -> dict:
                      f"{(results[1]['pool_s'] - 1.8 * results[2]['pool_s']) / 0.8:.2f} s in both runs"
                      if pool_ratio > 1.8 else
                      "So even with nothing outside the pool the 2-worker run could not reach 1.8x here"),
+                  f"with {scaling[-1]['data']} the trials (the sweep command, each trial repeated), 2 workers take "
+                  f"{scaling[-1]['wall (s)']:.2f} s against {scaling[-1]['wall, 1 worker (s)']:.2f} s with 1: "
+                  f"{scaling[-1]['1 worker / 2 workers']:.2f}x (one run each, 1 worker first); the parts that do not "
+                  "shrink with more workers are then a smaller share of the run",
                   f"lever, warm workers (runner/executors.pool_context): 2 workers forked from a fork server that "
                   f"imported the job modules and initialised numba once, against 2 spawned workers that each "
                   f"do it (IMUBENCH_START_METHOD=spawn, the pool before): {results[2]['wall_s']:.2f} s against "
@@ -229,6 +240,9 @@ def run(quick: bool = False) -> dict:
                   "levers of a cold run: trials come from the decoded-trial cache once a first run has decoded "
                   "them (docs/running.md; the '1, first run' row decodes every file and runs the data checks); "
                   "a worker process imports no pandas or pyarrow (about 0.5 s less start-up per worker); "
+                  "`imubench run` starts the fork server as its first step (runner/executors.start_pool_server), "
+                  "so the workers' imports and numba start-up run on the second CPU while the parent plans, and "
+                  "a run served from the cache stops it unused; "
                   "the parent plans without pandas, pyarrow and matplotlib and imports them in a background "
                   "thread once a job is left to compute, while the workers start (cli/run.py), so neither the "
                   "pool's start nor the tables and boxplots after the last job wait for them; the dataset "
