@@ -216,18 +216,22 @@ def test_a_fork_server_started_before_planning_serves_the_pool_and_is_stopped_wh
     assert outs == ["0 alive True", "2 stopped False"]
 
 
-def test_the_run_command_starts_the_pool_server_first_only_for_a_process_pool(monkeypatch, tmp_path):
+@pytest.mark.parametrize("command", ["run", "sweep"])
+def test_run_and_sweep_start_the_pool_server_first_only_for_a_process_pool(monkeypatch, tmp_path, command):
     from click.testing import CliRunner
 
     from imubench.cli import main
     from imubench.cli import run as run_module
+    from imubench.cli import sweep as sweep_module
 
     calls = []
-    monkeypatch.setattr(run_module, "start_pool_server", lambda: calls.append("start"))
-    monkeypatch.setattr(run_module, "stop_unused_server", lambda: calls.append("stop"))
+    module = run_module if command == "run" else sweep_module
+    monkeypatch.setattr(module, "start_pool_server", lambda: calls.append("start"))
+    monkeypatch.setattr(module, "stop_unused_server", lambda: calls.append("stop"))
+    vary = ["--vary", "rate=50,100"] if command == "sweep" else []
     for k, executor in enumerate(([], ["--executor", "serial"], ["--executor", "process"])):
         calls.clear()
-        res = CliRunner().invoke(main, ["run", "-q", "-e", "gyro", "-d", "synthetic", "-t", "static_tilted_100hz",
-                                        "--no-cache", "--out", str(tmp_path / f"r{k}"), *executor])
+        res = CliRunner().invoke(main, [command, "-q", "-e", "gyro", "-d", "synthetic", "-t", "static_tilted_100hz",
+                                        *vary, "--no-cache", "--out", str(tmp_path / f"r{k}"), *executor])
         assert res.exit_code == 0, res.output
         assert (calls[:1] == ["start"]) == (executor[1:] != ["serial"]) and calls[-1] == "stop", (executor, calls)
