@@ -235,3 +235,13 @@ def test_run_and_sweep_start_the_pool_server_first_only_for_a_process_pool(monke
                                         *vary, "--no-cache", "--out", str(tmp_path / f"r{k}"), *executor])
         assert res.exit_code == 0, res.output
         assert (calls[:1] == ["start"]) == (executor[1:] != ["serial"]) and calls[-1] == "stop", (executor, calls)
+
+
+def test_no_early_fork_server_with_one_cpu_or_spawned_workers(monkeypatch, no_server_yet):
+    """With one CPU the server's start-up would only compete with the planning; with
+    IMUBENCH_START_METHOD=spawn there is no server to start."""
+    monkeypatch.setattr(executors, "default_jobs", lambda: 1)
+    assert executors.start_pool_server() is False and executors._SERVER_STATE == []
+    monkeypatch.setattr(executors, "default_jobs", lambda: 2)
+    monkeypatch.setenv("IMUBENCH_START_METHOD", "spawn")
+    assert executors.start_pool_server() is False and executors._SERVER_STATE == []
