@@ -11,7 +11,7 @@ from click.core import ParameterSource
 
 from ..core.metrics import METRICS
 from ..runner.api import RunInterrupted, run
-from ..runner.executors import EXECUTORS, start_pool_server, stop_unused_server
+from ..runner.executors import EXECUTORS, start_pool_server, stop_pool_server
 from .common import (
     CATALOG,
     DATASET_OPTION,
@@ -81,7 +81,7 @@ def run_cmd(estimators, datasets, trials, dataset_options, data_root, out, set_,
         _run_and_report(estimators, datasets, trials, dataset_options, data_root, out, set_, params_file, executor,
                         jobs, scheduler, no_cache, save_estimates, timeout, resume, metric, quiet, log_path, plugins)
     finally:
-        stop_unused_server()
+        stop_pool_server()
 
 
 def _run_and_report(estimators, datasets, trials, dataset_options, data_root, out, set_, params_file, executor,
@@ -112,7 +112,7 @@ def _run_and_report(estimators, datasets, trials, dataset_options, data_root, ou
         progress.stop()
         if log_fh:
             log_fh.close()
-    stop_unused_server()  # all from the cache: the server is not left importing beside the report
+    stop_pool_server()  # the jobs are done (or came from the cache): no pool will fork from it
     # the report modules (pandas) only now: with jobs to compute they were imported while the
     # workers ran (_preloading), the parent's start-up is then only what planning needs
     from ..report.formats import rich_tables

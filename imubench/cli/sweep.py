@@ -10,7 +10,7 @@ from tabulate import tabulate
 from ..core.metrics import METRICS
 from ..report.terminal import print_table
 from ..runner.api import RunInterrupted
-from ..runner.executors import EXECUTORS, start_pool_server, stop_unused_server
+from ..runner.executors import EXECUTORS, start_pool_server, stop_pool_server
 from ..runner.rundir import SWEEP_CSV, SWEEP_MD
 from ..runner.store import atomic_write_text
 from ..sweep import sweep
@@ -76,7 +76,7 @@ def sweep_cmd(estimators, datasets, vary, base, trials, dataset_options, data_ro
         exit_interrupted(exc, shlex.join([*again, "--resume", str(exc.run_dir)]))
     finally:
         _stop(progress)
-        stop_unused_server()
+        stop_pool_server()  # the jobs are done: its teardown would hold the output open after the exit
     if quiet:
         _write_markdown(res)
         return

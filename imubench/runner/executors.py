@@ -26,7 +26,7 @@ from .execute import failed_row, run_jobs
 from .plan import Job
 
 __all__ = ["EXECUTORS", "ExecutorLost", "START_METHOD_ENV", "execute", "default_jobs", "pool_context", "start_method",
-           "start_pool_server", "stop_unused_server"]
+           "start_pool_server", "stop_pool_server"]
 
 EXECUTORS = ("serial", "process", "dask")
 Rows = list[dict[str, Any]]
@@ -95,17 +95,12 @@ def pool_context() -> mp.context.BaseContext:
     return mp.get_context("forkserver" if _SERVER_STATE[0] == state else "spawn")
 
 
-#: whether this process made a process pool (the fork server started ahead of it then serves it)
-_POOLS_MADE: list[bool] = []
-
-
 def start_pool_server() -> bool:
     """Start the pool's fork server now, before the run is planned: it imports the job modules
     and initialises numba (:mod:`imubench.runner.warm`, ~0.8 s of CPU) on a second CPU while
     this process plans, instead of after. Only where the pool would fork from it (Linux, the
     ``forkserver`` start method, no other code's server) and when this process may use two CPUs
-    or more. Returns whether it started one; a run that then computes nothing stops it
-    (:func:`stop_unused_server`)."""
+    or more. Returns whether it started one; :func:`stop_pool_server` stops it."""
     if default_jobs() < 2 or start_method() != "forkserver" or _SERVER_STATE:
         return False
     ctx = pool_context()
@@ -117,11 +112,14 @@ def start_pool_server() -> bool:
     return True
 
 
-def stop_unused_server() -> None:
-    """Stop the fork server :func:`start_pool_server` started when no pool of this process used
-    it (every job came from the cache): it is killed, not left to finish its imports on a CPU
-    and to hold this process's terminal or pipe open after it exits."""
-    if _POOLS_MADE or not _SERVER_STATE:
+def stop_pool_server() -> None:
+    """Kill the fork server imubench started in this process, if any, and forget it (a later
+    pool starts a new one). The CLI calls it once its run's pools are done: left alone, the
+    server would go on importing on a CPU beside the report when nothing was computed, and after
+    the command exits it notices that its parent has gone and tears its interpreter down
+    (numba, scipy: ~0.3 s), holding the terminal or pipe that the command's output goes to open
+    until then. Workers already forked from it are not affected."""
+    if not _SERVER_STATE:
         return
     from multiprocessing import forkserver
 
@@ -133,7 +131,7 @@ def stop_unused_server() -> None:
         os.kill(pid, signal.SIGKILL)
     except OSError:  # gone already
         pass
-    server._stop()  # reaps it and forgets it: a later pool of this process starts a new one
+    server._stop()  # reaps it and forgets it
     _SERVER_STATE.clear()
 
 
@@ -184,7 +182,6 @@ def _process(groups: list[list[Job]], context: dict, jobs: int | None = None, **
         broken: list[list[Job]] = []
         for batch in batches:
             pool = ProcessPoolExecutor(max_workers=workers, mp_context=pool_context())
-            _POOLS_MADE.append(True)
             try:
                 futures = {pool.submit(run_jobs, g, context): g for g in batch}
                 for fut in as_completed(futures):

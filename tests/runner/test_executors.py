@@ -1,8 +1,10 @@
 """Executors: an external Dask scheduler gives the same numbers; a crashing worker fails only its jobs."""
 
+import os
 import subprocess
 import sys
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -192,28 +194,68 @@ if __name__ == "__main__":
     assert executors.start_pool_server()
     pid = forkserver._forkserver._forkserver_pid
     df = imubench.run("madgwick", "synthetic", trials="static_tilted_100hz,slow_rotation_50hz", jobs=2,
-                      out=sys.argv[1], cache_dir=sys.argv[2])
-    executors.stop_unused_server()
-    alive = forkserver._forkserver._forkserver_pid == pid and os.waitpid(pid, os.WNOHANG) == (0, 0)
-    print(int(df["cached"].sum()), "alive" if alive else "stopped", executors._SERVER_STATE != [])
+                      out=sys.argv[1], cache=False)
+    same = forkserver._forkserver._forkserver_pid == pid and os.waitpid(pid, os.WNOHANG) == (0, 0)
+    executors.stop_pool_server()
+    gone = forkserver._forkserver._forkserver_pid is None and executors._SERVER_STATE == []
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        pass
+    else:
+        gone = False
+    print(df["status"].tolist(), "same server" if same else "another server", "stopped" if gone else "running")
 '''
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the fork server is used on Linux only")
 @pytest.mark.skipif(executors.default_jobs() < 2, reason="the fork server starts early only with 2 CPUs or more")
-def test_a_fork_server_started_before_planning_serves_the_pool_and_is_stopped_when_unused(tmp_path):
+def test_a_fork_server_started_before_planning_serves_the_pool_and_is_then_stopped(tmp_path):
     """``start_pool_server`` (the CLI's first step) starts the server the run's pool then forks
-    its workers from (the same process: no second server); a run served from the cache made no
-    pool, and ``stop_unused_server`` kills the server and forgets it."""
+    its workers from (no second server); ``stop_pool_server`` kills it, reaps it and forgets it."""
     (tmp_path / "early.py").write_text(_EARLY_SERVER)
-    cache = tmp_path / "cache"
-    outs = []
-    for k in range(2):
-        res = subprocess.run([sys.executable, "early.py", str(tmp_path / f"out{k}"), str(cache)], cwd=tmp_path,
-                             capture_output=True, text=True, timeout=300)
-        assert res.returncode == 0, res.stderr[-2000:]
-        outs.append(res.stdout.strip().splitlines()[-1])
-    assert outs == ["0 alive True", "2 stopped False"]
+    res = subprocess.run([sys.executable, "early.py", str(tmp_path / "out")], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.strip().splitlines()[-1] == "['ok', 'ok'] same server stopped", res.stderr[-2000:]
+
+
+def _pipe_holders(fd: int) -> list[str]:
+    """Command lines of the other processes that hold the pipe ``fd`` of this process open, but
+    Python's multiprocessing resource tracker (it exits on its own once its clients have) and
+    processes in the kernel's last step of exiting (no command line any more)."""
+    link = os.readlink(f"/proc/self/fd/{fd}")
+    out = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        if int(pid) == os.getpid():
+            continue
+        try:
+            fds = [os.readlink(f"/proc/{pid}/fd/{n}") for n in os.listdir(f"/proc/{pid}/fd")]
+            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if link in fds and cmdline and "resource_tracker" not in cmdline:
+            out.append(cmdline)
+    return out
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("cached", [False, True])
+def test_the_output_of_imubench_run_closes_when_it_exits(tmp_path, cached):
+    """A reader of ``imubench run``'s output (a pipe, CI's log, subprocess) gets end-of-file when
+    the command exits: the fork server is stopped first, not left to tear its interpreter down
+    (~0.3 s) with the pipe open, nor to finish its imports after a run served from the cache.
+    Checked without timing: right after the exit no other process holds the pipe."""
+    exe = [sys.executable, "-c", "import sys; from imubench.cli import main; sys.argv[0] = 'imubench'; main()"]
+    args = ["run", "-q", "-e", "madgwick", "-d", "synthetic", "-t", "static_tilted_100hz", "-j", "2",
+            "--out", str(tmp_path / "r")]
+    env = dict(os.environ, IMUBENCH_CACHE=str(tmp_path / "cache"))
+    if cached:
+        subprocess.run([*exe, *args], cwd=tmp_path, env=env, check=True, capture_output=True, timeout=300)
+    proc = subprocess.Popen([*exe, *args], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    assert proc.wait(timeout=300) == 0
+    assert _pipe_holders(proc.stdout.fileno()) == []
+    assert f"1 jobs ({int(cached)} from cache, 0 failed)".encode() in proc.stdout.read()
 
 
 @pytest.mark.parametrize("command", ["run", "sweep"])
@@ -227,7 +269,7 @@ def test_run_and_sweep_start_the_pool_server_first_only_for_a_process_pool(monke
     calls = []
     module = run_module if command == "run" else sweep_module
     monkeypatch.setattr(module, "start_pool_server", lambda: calls.append("start"))
-    monkeypatch.setattr(module, "stop_unused_server", lambda: calls.append("stop"))
+    monkeypatch.setattr(module, "stop_pool_server", lambda: calls.append("stop"))
     vary = ["--vary", "rate=50,100"] if command == "sweep" else []
     for k, executor in enumerate(([], ["--executor", "serial"], ["--executor", "process"])):
         calls.clear()
