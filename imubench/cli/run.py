@@ -11,7 +11,7 @@ from click.core import ParameterSource
 
 from ..core.metrics import METRICS
 from ..runner.api import RunInterrupted, run
-from ..runner.executors import EXECUTORS, start_pool_server, stop_pool_server
+from ..runner.executors import EXECUTORS, stop_pool_server
 from .common import (
     CATALOG,
     DATASET_OPTION,
@@ -75,8 +75,6 @@ def run_cmd(estimators, datasets, trials, dataset_options, data_root, out, set_,
         raise click.UsageError("--estimators and --datasets are required (or --resume RUN_DIR)")
     if click.get_current_context().get_parameter_source("executor") is ParameterSource.DEFAULT:
         executor = None  # a resumed run keeps its own executor unless one is given
-    if executor == "process" or (executor is None and resume is None):
-        start_pool_server()  # the workers' imports then overlap the planning
     try:
         _run_and_report(estimators, datasets, trials, dataset_options, data_root, out, set_, params_file, executor,
                         jobs, scheduler, no_cache, save_estimates, timeout, resume, metric, quiet, log_path, plugins)

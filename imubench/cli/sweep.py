@@ -10,7 +10,7 @@ from tabulate import tabulate
 from ..core.metrics import METRICS
 from ..report.terminal import print_table
 from ..runner.api import RunInterrupted
-from ..runner.executors import EXECUTORS, start_pool_server, stop_pool_server
+from ..runner.executors import EXECUTORS, stop_pool_server
 from ..runner.rundir import SWEEP_CSV, SWEEP_MD
 from ..runner.store import atomic_write_text
 from ..sweep import sweep
@@ -60,8 +60,6 @@ from .common import (
 def sweep_cmd(estimators, datasets, vary, base, trials, dataset_options, data_root, set_, params_file, metric, out,
               executor, jobs, no_cache, timeout, resume, quiet, plugins) -> None:
     """Re-run the benchmark over transformed copies of each trial; table and plot of error vs value."""
-    if executor == "process":
-        start_pool_server()  # the workers' imports then overlap the planning (as in `imubench run`)
     params = run_params(params_file, set_, estimators)
     command = command_line(click.get_current_context())
     progress, on_progress = job_progress("imubench sweep", quiet)

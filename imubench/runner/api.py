@@ -28,7 +28,7 @@ from ..datasets.base import dataset_class, get_dataset
 from ..datasets.config import catalogs_in_use, user_catalog_paths
 from ..estimators.base import Estimator, estimator_class, get_estimator, list_estimators, register_estimator
 from .execute import CACHE_WRITE_ERROR, cached_row, failed_row, prepare_worker
-from .executors import EXECUTORS, ExecutorLost, default_jobs, execute, start_method
+from .executors import EXECUTORS, ExecutorLost, default_jobs, execute, start_method, start_pool_server
 from .plan import EstimatorSpec, Job, canonical_label, parse_estimator_list, plan_jobs
 from .provenance import environment
 from .rundir import (
@@ -340,6 +340,8 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
         if hit is not None:
             rows[job.job_id] = hit
         else:
+            if not pending and config.executor == "process":
+                start_pool_server()  # the workers' imports overlap the rest of the planning
             pending.append(job)
     if cache is not None and cache.problems:
         n = len(cache.problems)

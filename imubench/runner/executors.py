@@ -96,11 +96,12 @@ def pool_context() -> mp.context.BaseContext:
 
 
 def start_pool_server() -> bool:
-    """Start the pool's fork server now, before the run is planned: it imports the job modules
-    and initialises numba (:mod:`imubench.runner.warm`, ~0.8 s of CPU) on a second CPU while
-    this process plans, instead of after. Only where the pool would fork from it (Linux, the
-    ``forkserver`` start method, no other code's server) and when this process may use two CPUs
-    or more. Returns whether it started one; :func:`stop_pool_server` stops it."""
+    """Start the pool's fork server now, before the pool is made: it imports the job modules and
+    initialises numba (:mod:`imubench.runner.warm`, ~0.8 s of CPU) on a second CPU while this
+    process goes on planning (:func:`imubench.runner.api.run` calls it at the first job it has
+    to compute; a run served from the cache starts none). Only where the pool would fork from it
+    (Linux, the ``forkserver`` start method, no other code's server) and when this process may
+    use two CPUs or more. Returns whether it started one; :func:`stop_pool_server` stops it."""
     if default_jobs() < 2 or start_method() != "forkserver" or _SERVER_STATE:
         return False
     ctx = pool_context()

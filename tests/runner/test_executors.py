@@ -210,9 +210,10 @@ if __name__ == "__main__":
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the fork server is used on Linux only")
 @pytest.mark.skipif(executors.default_jobs() < 2, reason="the fork server starts early only with 2 CPUs or more")
-def test_a_fork_server_started_before_planning_serves_the_pool_and_is_then_stopped(tmp_path):
-    """``start_pool_server`` (the CLI's first step) starts the server the run's pool then forks
-    its workers from (no second server); ``stop_pool_server`` kills it, reaps it and forgets it."""
+def test_a_fork_server_started_ahead_of_the_pool_serves_it_and_is_then_stopped(tmp_path):
+    """``start_pool_server`` (what a run calls at its first job to compute) starts the server the
+    pool then forks its workers from (no second server); ``stop_pool_server`` kills it, reaps it
+    and forgets it."""
     (tmp_path / "early.py").write_text(_EARLY_SERVER)
     res = subprocess.run([sys.executable, "early.py", str(tmp_path / "out")], cwd=tmp_path, capture_output=True,
                          text=True, timeout=300)
@@ -258,8 +259,23 @@ def test_the_output_of_imubench_run_closes_when_it_exits(tmp_path, cached):
     assert f"1 jobs ({int(cached)} from cache, 0 failed)".encode() in proc.stdout.read()
 
 
+def test_a_run_starts_the_pool_server_at_its_first_job_to_compute_only_for_a_process_pool(monkeypatch, tmp_path):
+    """The server starts while the rest of the run is planned, once a job is known to need it: a
+    run served from the cache, or one in this process, starts none."""
+    from imubench.runner import api
+
+    calls = []
+    monkeypatch.setattr(api, "start_pool_server", lambda: calls.append("start"))
+    kw = dict(trials="static_tilted_100hz,slow_rotation_50hz", cache_dir=tmp_path / "cache")
+    for k, executor in enumerate(("serial", "process", None)):  # the first fills the cache
+        imubench.run("madgwick", "synthetic", executor=executor, out=tmp_path / f"r{k}", **kw)
+        assert calls == [], executor
+    imubench.run("madgwick", "synthetic", executor="process", out=tmp_path / "cold", cache=False, jobs=2, **kw)
+    assert calls == ["start"]
+
+
 @pytest.mark.parametrize("command", ["run", "sweep"])
-def test_run_and_sweep_start_the_pool_server_first_only_for_a_process_pool(monkeypatch, tmp_path, command):
+def test_run_and_sweep_stop_the_pool_server_once_their_jobs_are_done(monkeypatch, tmp_path, command):
     from click.testing import CliRunner
 
     from imubench.cli import main
@@ -268,15 +284,12 @@ def test_run_and_sweep_start_the_pool_server_first_only_for_a_process_pool(monke
 
     calls = []
     module = run_module if command == "run" else sweep_module
-    monkeypatch.setattr(module, "start_pool_server", lambda: calls.append("start"))
     monkeypatch.setattr(module, "stop_pool_server", lambda: calls.append("stop"))
     vary = ["--vary", "rate=50,100"] if command == "sweep" else []
-    for k, executor in enumerate(([], ["--executor", "serial"], ["--executor", "process"])):
-        calls.clear()
-        res = CliRunner().invoke(main, [command, "-q", "-e", "gyro", "-d", "synthetic", "-t", "static_tilted_100hz",
-                                        *vary, "--no-cache", "--out", str(tmp_path / f"r{k}"), *executor])
-        assert res.exit_code == 0, res.output
-        assert (calls[:1] == ["start"]) == (executor[1:] != ["serial"]) and calls[-1] == "stop", (executor, calls)
+    res = CliRunner().invoke(main, [command, "-q", "-e", "gyro", "-d", "synthetic", "-t", "static_tilted_100hz",
+                                    *vary, "--no-cache", "--out", str(tmp_path / "r")])
+    assert res.exit_code == 0, res.output
+    assert calls and set(calls) == {"stop"}
 
 
 def test_no_early_fork_server_with_one_cpu_or_spawned_workers(monkeypatch, no_server_yet):
