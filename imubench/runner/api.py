@@ -278,6 +278,29 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
     cache_dir = (config.cache_dir or str(default_cache_dir())) if config.cache else str(run_dir / ".cache")
     specs = list(dict.fromkeys(j.estimator for j in jobs))
     fingerprints = _fingerprints(jobs)
+    # the cache first: at the first job to compute the pool's fork server starts (start_pool_server)
+    t0 = time.perf_counter()
+    rows: dict[str, dict] = {}
+    cache = ResultCache(cache_dir) if cache_dir else None
+    pending: list[Job] = []
+    estimators: dict[EstimatorSpec, Estimator] = {}  # one instance per setting for the cache keys
+    adapters: dict[str, type] = {}  # one adapter class per dataset
+    for job in jobs:
+        saved = not job.save_estimate or estimate_path(run_dir, job.trial.dataset, job.trial.name,
+                                                       job.job_id).is_file()
+        usable = cache is not None and saved and fingerprints[job.trial.key]
+        if usable and job.estimator not in estimators:
+            estimators[job.estimator] = get_estimator(job.estimator.name, **job.estimator.param_dict)
+        if usable and job.trial.dataset not in adapters:
+            adapters[job.trial.dataset] = dataset_class(job.trial.dataset)
+        hit = (cached_row(job, cache, fingerprints[job.trial.key], estimators[job.estimator],
+                          adapters[job.trial.dataset]) if usable else None)
+        if hit is not None:
+            rows[job.job_id] = hit
+        else:
+            if not pending and config.executor == "process":
+                start_pool_server()  # its imports overlap the rest of the lookups and the manifest
+            pending.append(job)
     manifest: Manifest = {
         "imubench_run": 1,
         "run_id": run_dir.name,
@@ -321,28 +344,6 @@ def _run_locked(config: RunConfig, jobs: list[Job], run_dir: Path, command: list
     save(write_manifest, run_dir, manifest, ran=False)
     save(write_jobs, run_dir, (j.as_dict() for j in jobs), ran=False)
 
-    t0 = time.perf_counter()
-    rows: dict[str, dict] = {}
-    cache = ResultCache(cache_dir) if cache_dir else None
-    pending: list[Job] = []
-    estimators: dict[EstimatorSpec, Estimator] = {}  # one instance per setting for the cache keys
-    adapters: dict[str, type] = {}  # one adapter class per dataset
-    for job in jobs:
-        saved = not job.save_estimate or estimate_path(run_dir, job.trial.dataset, job.trial.name,
-                                                       job.job_id).is_file()
-        usable = cache is not None and saved and fingerprints[job.trial.key]
-        if usable and job.estimator not in estimators:
-            estimators[job.estimator] = get_estimator(job.estimator.name, **job.estimator.param_dict)
-        if usable and job.trial.dataset not in adapters:
-            adapters[job.trial.dataset] = dataset_class(job.trial.dataset)
-        hit = (cached_row(job, cache, fingerprints[job.trial.key], estimators[job.estimator],
-                          adapters[job.trial.dataset]) if usable else None)
-        if hit is not None:
-            rows[job.job_id] = hit
-        else:
-            if not pending and config.executor == "process":
-                start_pool_server()  # the workers' imports overlap the rest of the planning
-            pending.append(job)
     if cache is not None and cache.problems:
         n = len(cache.problems)
         note(f"{n} corrupt cache {'entry' if n == 1 else 'entries'} ignored and recomputed: {cache.problems[0]}"
