@@ -73,18 +73,6 @@ def run_cmd(estimators, datasets, trials, dataset_options, data_root, out, set_,
     """
     if resume is None and not (estimators and datasets):
         raise click.UsageError("--estimators and --datasets are required (or --resume RUN_DIR)")
-    if click.get_current_context().get_parameter_source("executor") is ParameterSource.DEFAULT:
-        executor = None  # a resumed run keeps its own executor unless one is given
-    try:
-        _run_and_report(estimators, datasets, trials, dataset_options, data_root, out, set_, params_file, executor,
-                        jobs, scheduler, no_cache, save_estimates, timeout, resume, metric, quiet, log_path, plugins)
-    finally:
-        stop_pool_server()
-
-
-def _run_and_report(estimators, datasets, trials, dataset_options, data_root, out, set_, params_file, executor,
-                    jobs, scheduler, no_cache, save_estimates, timeout, resume, metric, quiet, log_path,
-                    plugins) -> None:
     params = run_params(params_file, set_, estimators)
     log_fh = open(log_path, "a") if log_path else None
 
@@ -97,6 +85,8 @@ def _run_and_report(estimators, datasets, trials, dataset_options, data_root, ou
     on_progress, preloads = _preloading(on_progress)
 
     try:
+        if click.get_current_context().get_parameter_source("executor") is ParameterSource.DEFAULT:
+            executor = None  # a resumed run keeps its own executor unless one is given
         df = run(estimators or [], datasets or [], trials=trials, data_root=data_root, params=params,
                  executor=executor, jobs=jobs, scheduler=scheduler, cache=not no_cache,
                  save_estimates=save_estimates, timeout=timeout, out=out, resume=resume, plugins=plugins,
@@ -110,7 +100,7 @@ def _run_and_report(estimators, datasets, trials, dataset_options, data_root, ou
         progress.stop()
         if log_fh:
             log_fh.close()
-    stop_pool_server()  # the jobs are done (or came from the cache): no pool will fork from it
+        stop_pool_server()  # the jobs are done: its teardown would hold the output open after the exit
     # the report modules (pandas) only now: with jobs to compute they were imported while the
     # workers ran (_preloading), the parent's start-up is then only what planning needs
     from ..report.formats import rich_tables

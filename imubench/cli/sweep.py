@@ -7,12 +7,12 @@ import click
 from rich.table import Table
 from tabulate import tabulate
 
+from ..core.atomic import atomic_write_text
 from ..core.metrics import METRICS
 from ..report.terminal import print_table
 from ..runner.api import RunInterrupted
 from ..runner.executors import EXECUTORS, stop_pool_server
 from ..runner.rundir import SWEEP_CSV, SWEEP_MD
-from ..runner.store import atomic_write_text
 from ..sweep import sweep
 from .common import (
     CATALOG,

@@ -24,11 +24,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..core.atomic import atomic_write_text
 from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from ..datasets.base import FINGERPRINT_SCHEME
 from ..runner.rundir import cell_status
-from ..runner.store import atomic_write_text
 from ._text import emit_table
 
 __all__ = ["make_baseline", "check_run", "read_baseline", "write_baseline", "render_check", "CheckResult",

@@ -17,10 +17,10 @@ from pathlib import Path
 import pandas as pd
 
 from .. import __version__
+from ..core.atomic import atomic_write_text
 from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from ..runner.rundir import SWEEP_JSON, read_bool, read_run
-from ..runner.store import atomic_write_text
 from .formats import marked_rows
 from .plots import boxplot, colour_map
 from .stats import SEED, STATS_NOTE, paired_rows, paired_tests, summary, summary_rows

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.atomic import atomic_write_bytes
 from ..core.errors import UsageError
 from ..core.metrics import METRICS
-from ..runner.store import atomic_write_bytes
 from .tables import DAGGER, ErrorTable
 
 __all__ = ["estimator_colour", "colour_map", "boxplot", "boxplot_figure", "boxplot_key", "write_boxplots",

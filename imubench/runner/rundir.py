@@ -29,9 +29,9 @@ from typing import TYPE_CHECKING, Any, Literal, TypedDict
 
 import numpy as np
 
+from ..core.atomic import atomic_write_text, atomic_write_with
 from ..core.errors import UsageError
 from ..core.metrics import METRICS
-from .store import atomic_write_text, atomic_write_with
 
 if TYPE_CHECKING:  # pandas is imported where a table is read: a worker process never needs it
     import pandas as pd

@@ -1,7 +1,7 @@
 """The results store: atomic writes and the content-addressed result cache.
 
 Every file of a run directory (its layout: :mod:`imubench.runner.rundir`) and of the cache is
-written to a temporary name and renamed (:mod:`imubench.core.atomic`, re-exported here), so no
+written to a temporary name and renamed (:mod:`imubench.core.atomic`), so no
 half-written file is ever read as a result; files get the mode the umask allows (not
 ``mkstemp``'s 0600). A write that fails raises ``OSError`` naming the file it was writing.
 Run-directory files are fsynced before the rename; cache entries are not (one fsync per job
@@ -22,11 +22,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ..core.atomic import atomic_write_bytes, atomic_write_text, atomic_write_with, file_mode
+from ..core.atomic import atomic_write_text
 from ..core.codehash import CACHE_ENV, default_cache_dir
 
-__all__ = ["CACHE_ENV", "ResultCache", "atomic_write_bytes", "atomic_write_text", "atomic_write_with",
-           "default_cache_dir", "file_mode"]
+__all__ = ["CACHE_ENV", "ResultCache", "default_cache_dir"]
 
 ENTRY_FORMAT = 1
 

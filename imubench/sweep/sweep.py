@@ -12,13 +12,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..core.atomic import atomic_write_text
 from ..core.errors import UsageError
 from ..core.metrics import METRICS
 from ..report.stats import bootstrap_ci
 from ..report.tables import format_mean_ci
 from ..runner.api import run
 from ..runner.rundir import SWEEP_CSV, SWEEP_JSON, read_manifest
-from ..runner.store import atomic_write_text
 from ..transforms import parse_transform
 
 __all__ = ["parse_vary", "sweep", "summarise", "SweepResult", "plot_sweep"]
