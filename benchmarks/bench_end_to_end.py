@@ -37,8 +37,12 @@ def classical_estimators() -> list[str]:
     return out
 
 
-def timed_run(args: list[str], env: dict) -> dict:
-    """Run the imubench CLI in a subprocess; wall time and peak RSS of its whole process tree."""
+def timed_run(args: list[str], env: dict, memory: bool = False) -> dict:
+    """Run the imubench CLI in a subprocess: its wall time, and with ``memory`` the peak RSS of its
+    whole process tree, sampled every 50 ms. The sampler walks every process of the machine (~4 ms
+    of CPU per sample, 8% of a CPU on this host), which would slow a run whose workers use every
+    CPU and not a run that leaves one free: the timed runs carry none, and memory is measured in
+    runs of its own."""
     cmd = [str(Path(sys.executable).with_name("imubench")), "run", "-q", *args]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -57,14 +61,17 @@ def timed_run(args: list[str], env: dict) -> dict:
             time.sleep(0.05)
 
     th = threading.Thread(target=sample, daemon=True)
-    th.start()
+    if memory:
+        th.start()
     _, err = proc.communicate()
     stop.set()
-    th.join()
+    if memory:
+        th.join()
     wall = time.perf_counter() - t0
     if proc.returncode not in (0, 3):
         raise RuntimeError(f"imubench run failed ({proc.returncode}): {err.decode()[-2000:]}")
-    return {"wall_s": round(wall, 3), "peak_rss_mib": round(peak / 2**20, 1), "exit": proc.returncode}
+    return {"wall_s": round(wall, 3), "peak_rss_mib": round(peak / 2**20, 1) if memory else None,
+            "exit": proc.returncode}
 
 
 def remember_data(datasets: str, root: str | None, memo: str, trial_cache: str) -> None:
@@ -105,7 +112,8 @@ def run(quick: bool = False) -> dict:
         # first, a run on a machine that never saw the data: no remembered hashes, no decoded trials
         env = user_env(IMUBENCH_HASH_MEMO=str(Path(tmp) / "first.memo"),
                        IMUBENCH_TRIAL_CACHE=str(Path(tmp) / "first-trials"), IMUBENCH_CACHE=str(Path(tmp) / "cache0"))
-        first = timed_run(base + ["-j", "1", "--out", str(Path(tmp) / "first")], env)
+        # (its memory sampled in the timed run itself: its one worker leaves a CPU free for the sampler)
+        first = timed_run(base + ["-j", "1", "--out", str(Path(tmp) / "first")], env, memory=True)
         # then the data hashes and decoded trials are remembered for every run (as on a user's
         # machine after the first run over that data); cold = an empty result cache
         env = user_env(IMUBENCH_HASH_MEMO=str(Path(tmp) / "hashes.memo"),
@@ -128,8 +136,13 @@ def run(quick: bool = False) -> dict:
                 phases = json.loads((out / "manifest.json").read_text())["phases_s"]
                 r["pool_s"], r["first_s"] = phases["computing"], phases["first_result"]
                 cold[key].append(r)
+        # peak memory: one more cold run of each, sampled (not timed)
+        peaks = {key: timed_run(base + ["-j", str(2 if key == "2s" else key), "--out", str(Path(tmp) / f"mem{key}")],
+                                dict(env, IMUBENCH_CACHE=str(Path(tmp) / f"mem-cache{key}"),
+                                     **({"IMUBENCH_START_METHOD": "spawn"} if key == "2s" else {})),
+                                memory=True)["peak_rss_mib"] for key in cold}
         results = {key: {k: statistics.median(r[k] for r in runs) for k in ("wall_s", "job_s", "pool_s", "first_s")}
-                   | {"peak_rss_mib": max(r["peak_rss_mib"] for r in runs)} for key, runs in cold.items()}
+                   | {"peak_rss_mib": peaks[key]} for key, runs in cold.items()}
         pair_ratios = [a["wall_s"] / b["wall_s"] for a, b in zip(cold[1], cold[2], strict=True)]
         spawn_ratios = [a["wall_s"] / b["wall_s"] for a, b in zip(cold["2s"], cold[2], strict=True)]
         # warm: the first 2-worker run again (none is started: every job is cached), so its metrics.csv
@@ -137,6 +150,8 @@ def run(quick: bool = False) -> dict:
         env["IMUBENCH_CACHE"] = str(Path(tmp) / "cache2-0")
         for i in range(reps):
             warm_walls.append(timed_run(base + ["-j", "2", "--out", str(Path(tmp) / f"warm{i}")], env))
+        warm_peak = timed_run(base + ["-j", "2", "--out", str(Path(tmp) / "warm-mem")], env,
+                              memory=True)["peak_rss_mib"]
         rows.append({"workers": "1, first run", "cold wall (s)": first["wall_s"],
                      "peak RSS cold (MiB)": first["peak_rss_mib"]})
         for key, label in ((1, 1), (2, 2), ("2s", "2, spawned (before)")):
@@ -151,7 +166,7 @@ def run(quick: bool = False) -> dict:
         warm_median = warm_s[len(warm_s) // 2]
         rows.append({"workers": "warm (2)", "cold wall (s)": None, "peak RSS cold (MiB)": None,
                      "warm wall median (s)": warm_median, "warm wall min (s)": warm_s[0],
-                     "peak RSS warm (MiB)": max(w["peak_rss_mib"] for w in warm_walls)})
+                     "peak RSS warm (MiB)": warm_peak})
         cold_df, warm_df = (pd.read_csv(Path(tmp) / d / "metrics.csv").drop(columns="cached")
                             for d in ("cold2", "warm0"))
         identical = cold_df.equals(warm_df)
@@ -191,7 +206,10 @@ def run(quick: bool = False) -> dict:
                         "trial decoded yet, as on a machine that never saw the data; then data hashes and decoded "
                         "trials are remembered, as after a user's first run; cold = empty result "
                         f"cache, warm = the same run again, {reps} times). Peak RSS: the whole process tree, sampled "
-                        "every 50 ms."),
+                        "every 50 ms in one more run of each configuration, not in the timed runs (the sampler "
+                        "takes ~8% of a CPU, which a run whose workers use every CPU would pay and a 1-worker "
+                        "run would not); the first run is timed and sampled at once (its one worker leaves a "
+                        "CPU free)."),
         "estimators": ests, "datasets": datasets,
         "speedup_2_workers": round(speedup, 2), "warm_wall_s": warm_median,
         "forkserver_vs_spawn_2_workers": round(fork_gain, 2),

@@ -96,3 +96,28 @@ def test_a_section_kept_from_an_earlier_partial_run_names_its_commit(tmp_path):
     assert "at commit new, D2" in text
     kept, fresh = text.split("## Kept")[1].split("## Fresh")
     assert "Measured at commit old, D1." in kept and "Measured at" not in fresh
+
+
+def test_timed_runs_carry_no_memory_sampler(tmp_path, monkeypatch):
+    """The end-to-end wall times are taken without the psutil sampler (~8% of a CPU: it would slow
+    the 2-worker run, whose workers use every CPU, and not the 1-worker run); memory is measured
+    in runs of its own."""
+    import psutil
+
+    from benchmarks import bench_end_to_end
+    from benchmarks.common import user_env
+
+    args = ["-e", "gyro", "-d", "synthetic", "-t", "static_tilted_100hz", "--data-root", "."]
+    env = user_env(IMUBENCH_CACHE=str(tmp_path / "cache"))
+    made = []
+
+    class Counted(psutil.Process):
+        def __init__(self, *a):
+            made.append(a)
+            super().__init__(*a)
+
+    monkeypatch.setattr(psutil, "Process", Counted)
+    timed = bench_end_to_end.timed_run(args + ["--out", str(tmp_path / "a")], env)
+    assert made == [] and timed["peak_rss_mib"] is None and timed["wall_s"] > 0
+    sampled = bench_end_to_end.timed_run(args + ["--out", str(tmp_path / "b")], env, memory=True)
+    assert made and sampled["peak_rss_mib"] > 0
