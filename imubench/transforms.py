@@ -26,7 +26,6 @@ import re
 from fractions import Fraction
 
 import numpy as np
-from scipy.signal import resample_poly
 
 from .core import quat as Q
 from .core.constants import STANDARD_GRAVITY
@@ -98,6 +97,8 @@ def resample(trial: Trial, fs_new: float) -> Trial:
     filter, linear end padding) with the rate ratio as a fraction (denominator ≤ 1000); the
     reference: slerp at the new times; ``eval_mask``: nearest sample.
     """
+    from scipy.signal import resample_poly  # here: importing scipy.signal takes ~1 s
+
     if not trial.uniform:
         raise TransformError(f"{trial.key}: rate transform needs uniform sampling (resample it first)")
     ratio = Fraction(fs_new / trial.fs).limit_denominator(1000)

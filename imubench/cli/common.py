@@ -247,6 +247,24 @@ def job_progress(label: str, quiet: bool):
     return bar, on_progress
 
 
+def preloading(on_progress, target):
+    """``on_progress`` that also runs ``target`` (imports of what the command needs once the jobs
+    are done: pandas, plotting, statistics) in a background thread the first time the run
+    reports a job left to compute: the imports then overlap the workers' start-up and the jobs
+    instead of preceding or following them, and a run served from the cache never starts it.
+    Returns the callback and the list that receives the thread (join it before using them)."""
+    started: list = []
+
+    def wrapped(done: int, total: int, failed: int) -> None:
+        if not started and done < total:
+            thread = threading.Thread(target=target, name="imubench-preload", daemon=True)
+            thread.start()
+            started.append(thread)
+        if on_progress:
+            on_progress(done, total, failed)
+    return wrapped, started
+
+
 def exit_interrupted(exc, resume_command: str | None = None) -> None:
     """Say what an interrupted run kept and how to finish it, then exit 128 + signal (or 4)."""
     err_console.print(f"[bold yellow]interrupted:[/] {exc.reason}: {exc.done} of {exc.total} jobs finished "

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 import sys
-import threading
 from pathlib import Path
 
 import click
@@ -24,6 +23,7 @@ from .common import (
     exit_without_teardown,
     job_progress,
     plugin_option,
+    preloading,
     run_params,
     user_errors,
 )
@@ -82,7 +82,7 @@ def run_cmd(estimators, datasets, trials, dataset_options, data_root, out, set_,
             log_fh.flush()
 
     progress, on_progress = job_progress("imubench run", quiet)
-    on_progress, preloads = _preloading(on_progress)
+    on_progress, preloads = preloading(on_progress, _preload_report)
 
     try:
         if click.get_current_context().get_parameter_source("executor") is ParameterSource.DEFAULT:
@@ -102,7 +102,7 @@ def run_cmd(estimators, datasets, trials, dataset_options, data_root, out, set_,
             log_fh.close()
         stop_pool_server()  # the jobs are done: its teardown would hold the output open after the exit
     # the report modules (pandas) only now: with jobs to compute they were imported while the
-    # workers ran (_preloading), the parent's start-up is then only what planning needs
+    # workers ran (preloading), the parent's start-up is then only what planning needs
     from ..report.formats import rich_tables
     from ..report.plots import write_boxplots  # matplotlib only when a figure's inputs changed
     from ..report.tables import build_tables
@@ -145,25 +145,6 @@ def _preload_report() -> None:
     from ..report.plots import _pyplot
 
     _pyplot()
-
-
-def _preloading(on_progress):
-    """``on_progress`` that also starts importing the report modules and matplotlib in a
-    background thread (:func:`_preload_report`) the first time the run reports a job left to
-    compute: the metrics table and boxplots will follow the jobs, and the imports then overlap
-    the worker start-up and the jobs instead of preceding or following them. A run served from
-    the cache imports pandas when it builds its table and never imports matplotlib. Returns the
-    callback and the list that receives the thread."""
-    started: list = []
-
-    def wrapped(done: int, total: int, failed: int) -> None:
-        if not started and done < total:
-            thread = threading.Thread(target=_preload_report, name="imubench-preload-report", daemon=True)
-            thread.start()
-            started.append(thread)
-        if on_progress:
-            on_progress(done, total, failed)
-    return wrapped, started
 
 
 def _shown(path: Path) -> Path:

@@ -23,6 +23,7 @@ from .common import (
     exit_interrupted,
     job_progress,
     plugin_option,
+    preloading,
     run_params,
     user_errors,
 )
@@ -63,6 +64,7 @@ def sweep_cmd(estimators, datasets, vary, base, trials, dataset_options, data_ro
     params = run_params(params_file, set_, estimators)
     command = command_line(click.get_current_context())
     progress, on_progress = job_progress("imubench sweep", quiet)
+    on_progress, preloads = preloading(on_progress, _preload_summary)
     try:
         res = sweep(estimators, datasets, vary, metric=metric, base=list(base), out=out, trials=trials, params=params,
                     data_root=data_root, dataset_options=dataset_options, executor=executor, jobs=jobs,
@@ -75,6 +77,8 @@ def sweep_cmd(estimators, datasets, vary, base, trials, dataset_options, data_ro
     finally:
         _stop(progress)
         stop_pool_server()  # the jobs are done: its teardown would hold the output open after the exit
+        for thread in preloads:
+            thread.join()
     if quiet:
         _write_markdown(res)
         return
@@ -92,6 +96,16 @@ def sweep_cmd(estimators, datasets, vary, base, trials, dataset_options, data_ro
     failed = int(res.summary["failed"].sum())
     console.print(f"{len(res.jobs)} jobs ({failed} failed); summary: {res.run_dir / SWEEP_CSV}, "
                   f"plot: {res.run_dir / f'sweep_{metric}.png'}", highlight=False)
+
+
+def _preload_summary() -> None:
+    """Import what a sweep needs once its jobs are done: pandas and scipy.stats (the summary's
+    bootstrap intervals, ~1.5 s together) and matplotlib's pyplot (its plot, ~0.3-0.7 s)."""
+    from ..report.plots import _pyplot
+    from ..report.stats import _sps
+
+    _sps()
+    _pyplot()
 
 
 def _stop(progress) -> None:

@@ -15,7 +15,6 @@ import warnings
 
 import numpy as np
 import pandas as pd
-from scipy import stats as sps
 
 from ..core.errors import UsageError
 from .tables import ErrorTable
@@ -24,6 +23,13 @@ __all__ = ["summary", "paired_tests", "holm", "rank_biserial", "bootstrap_ci", "
 
 SEED = 20230213
 CONFIDENCE = 0.95
+
+
+def _sps():
+    """``scipy.stats``, imported on first use (~1 s: a sweep's or run's parent plans without it)."""
+    from scipy import stats
+
+    return stats
 
 
 def bootstrap_ci(x: np.ndarray, confidence: float = CONFIDENCE, n_resamples: int = 9999,
@@ -38,7 +44,7 @@ def bootstrap_ci(x: np.ndarray, confidence: float = CONFIDENCE, n_resamples: int
     for method in ("BCa", "percentile"):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            res = sps.bootstrap((x,), np.mean, confidence_level=confidence, n_resamples=n_resamples,
+            res = _sps().bootstrap((x,), np.mean, confidence_level=confidence, n_resamples=n_resamples,
                                 method=method, rng=np.random.default_rng(seed), vectorized=True)
         lo, hi = res.confidence_interval
         if np.isfinite(lo) and np.isfinite(hi):
@@ -89,7 +95,7 @@ def rank_biserial(d: np.ndarray) -> float:
     d = d[d != 0]
     if d.size == 0:
         return 0.0
-    r = sps.rankdata(np.abs(d))
+    r = _sps().rankdata(np.abs(d))
     neg, pos = r[d < 0].sum(), r[d > 0].sum()
     return float((neg - pos) / (neg + pos))
 
@@ -116,7 +122,7 @@ def paired_tests(table: ErrorTable, exclude_seen: bool = False) -> pd.DataFrame:
         if d.size >= 1 and np.any(d != 0):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                res = sps.wilcoxon(d, zero_method="wilcox", alternative="two-sided")
+                res = _sps().wilcoxon(d, zero_method="wilcox", alternative="two-sided")
             rec["statistic"], rec["p"] = float(res.statistic), float(res.pvalue)
         elif d.size >= 1:
             rec["statistic"], rec["p"] = 0.0, 1.0

@@ -7,19 +7,19 @@ import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from ..core.atomic import atomic_write_text
 from ..core.errors import UsageError
 from ..core.metrics import METRICS
-from ..report.stats import bootstrap_ci
-from ..report.tables import format_mean_ci
 from ..runner.api import run
 from ..runner.rundir import SWEEP_CSV, SWEEP_JSON, read_manifest
 from ..transforms import parse_transform
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["parse_vary", "sweep", "summarise", "SweepResult", "plot_sweep"]
 
@@ -50,6 +50,10 @@ def summarise(df: pd.DataFrame, metric: str, specs: list[str]) -> pd.DataFrame:
     """Rows = (varied value, estimator): mean, 95 % CI (:func:`~imubench.report.stats.bootstrap_ci`;
     NaN for fewer than two trials), n trials, failed jobs, and how many of the trials the estimator
     saw in training (a transformed copy of a training trial is still seen)."""
+    import pandas as pd  # here, like scipy.stats (bootstrap_ci): the sweep plans without them
+
+    from ..report.stats import bootstrap_ci
+
     rows = []
     for spec in specs:
         value = parse_transform(spec)[1]
@@ -79,6 +83,8 @@ class SweepResult:
     def table(self) -> pd.DataFrame:
         """Rows = varied value, columns = estimators, cells ``mean [low, high]`` (``mean`` alone where
         the CI is undefined); † when the mean includes trials the estimator saw in training."""
+        from ..report.tables import format_mean_ci
+
         s = self.summary.copy()
         s["cell"] = [format_mean_ci(m, lo, hi, seen)
                      for m, lo, hi, seen in zip(s["mean"], s["ci_low"], s["ci_high"], s["seen_in_training"],

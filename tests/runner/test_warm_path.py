@@ -293,10 +293,10 @@ def test_a_run_with_jobs_to_compute_imports_pandas_and_matplotlib_beside_them():
     """`imubench run` starts planning without pandas, pyarrow or matplotlib (0.5 s + 0.3 s); its
     progress callback imports them in a thread on the first report of a job left to compute (the
     workers start meanwhile), never for a run served from the cache."""
-    probe = ("import sys\nfrom imubench.cli.run import _preloading\nseen = []\n"
-             "late = ('pandas', 'pyarrow', 'matplotlib', 'tabulate')\n"
+    probe = ("import sys\nfrom imubench.cli.common import preloading\nfrom imubench.cli.run import _preload_report\n"
+             "seen = []\nlate = ('pandas', 'pyarrow', 'matplotlib', 'tabulate')\n"
              "assert not [m for m in late if m in sys.modules], [m for m in late if m in sys.modules]\n"
-             "cb, started = _preloading(lambda *a: seen.append(a))\n"
+             "cb, started = preloading(lambda *a: seen.append(a), _preload_report)\n"
              "cb(3, 3, 0)\nassert not started and not [m for m in late if m in sys.modules]\n"
              "cb(0, 3, 0)\ncb(1, 3, 0)\nassert len(started) == 1 and seen == [(3, 3, 0), (0, 3, 0), (1, 3, 0)]\n"
              "started[0].join()\n"
@@ -304,3 +304,31 @@ def test_a_run_with_jobs_to_compute_imports_pandas_and_matplotlib_beside_them():
              "if m in sys.modules))\n")
     assert ast.literal_eval(_python(probe).strip().splitlines()[-1]) == [
         "imubench.report.formats", "matplotlib.pyplot", "pandas", "pyarrow"]
+
+
+def test_a_sweep_plans_without_pandas_scipy_stats_or_plots_and_imports_them_beside_the_jobs():
+    """`imubench sweep` imported pandas, scipy.stats (its bootstrap intervals) and, through the
+    transforms, scipy.signal at its first step (~3 s on a busy 2-CPU host, before any job); it now
+    imports pandas, scipy.stats and pyplot in a thread beside the jobs, and scipy.signal never
+    unless a trial is resampled."""
+    late = ("pandas", "scipy.stats", "scipy.signal", "matplotlib")
+    probe = ("import sys\nimport imubench.cli.sweep as S\n"
+             f"late = {late!r}\n"
+             "print(sorted(m for m in late if m in sys.modules))\n"
+             "S._preload_summary()\n"
+             "print(sorted(m for m in late if m in sys.modules))\n")
+    before, after = (ast.literal_eval(line) for line in _python(probe).strip().splitlines()[-2:])
+    assert before == [] and after == ["matplotlib", "pandas", "scipy.stats"]
+
+
+def test_only_resampling_imports_scipy_signal():
+    """A sweep's workers apply its transforms: scipy.signal (~1 s to import) only for `rate`."""
+    probe = ("import sys\nimport imubench\nfrom imubench.transforms import apply_transforms\n"
+             f"t = imubench.load_dataset('synthetic', trials={TRIALS!r})[0]\n"
+             "for spec in ('copy=1', 'gyro_noise=0.01', 'gyro_bias=0.01', 'drop=0.1'):\n"
+             "    apply_transforms(t, [spec])\n"
+             "print('scipy.signal' in sys.modules)\n"
+             "r = apply_transforms(t, ['rate=50'])\n"
+             "print('scipy.signal' in sys.modules, round(r.fs))\n")
+    out = _python(probe).strip().splitlines()
+    assert out[-2:] == ["False", "True 50"]

@@ -24,7 +24,6 @@ from fractions import Fraction
 
 import numpy as np
 import torch
-from scipy.signal import resample_poly
 
 from ...core import quat as Q
 
@@ -91,6 +90,8 @@ def resample_signal(x: np.ndarray, fs: float, fs_new: float) -> tuple[np.ndarray
     ratio as a fraction with denominator ≤ 1000 (so ``fs_out`` may differ from ``fs_new`` by that
     rounding); sample ``j`` of ``y`` lies at ``j / fs_out`` s after the first input sample, and the
     last one no later than the last input sample."""
+    from scipy.signal import resample_poly  # here: importing scipy.signal takes ~1 s
+
     ratio = Fraction(float(fs_new) / float(fs)).limit_denominator(1000)
     up, down = ratio.numerator, ratio.denominator
     n_out = (len(x) - 1) * up // down + 1
