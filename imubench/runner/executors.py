@@ -10,6 +10,7 @@ a scheduler, and each worker holds at most a couple of trials in memory at a tim
 """
 from __future__ import annotations
 
+import json
 import multiprocessing as mp
 import os
 import signal
@@ -91,8 +92,44 @@ def pool_context() -> mp.context.BaseContext:
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(["__main__", "imubench.runner.warm"])
         _SERVER_STATE.append(state)
+        _launch_server()
         return ctx
-    return mp.get_context("forkserver" if _SERVER_STATE[0] == state else "spawn")
+    if _SERVER_STATE[0] != state:
+        return mp.get_context("spawn")
+    _launch_server()
+    return mp.get_context("forkserver")
+
+
+#: environment variable the fork server is started with: the values its :func:`_launch_server`
+#: changed, as they were (JSON; :mod:`imubench.runner.warm` puts them back in the server)
+SERVER_ENV_RESTORE = "IMUBENCH_SERVER_ENV_RESTORE"
+
+
+def _launch_server() -> None:
+    """Start the fork server (if it is not running) with this process's import path.
+
+    Python 3.11's fork server is ``python -c …``: it ignores the import path it is sent and
+    starts with the working directory first, so an ``imubench/`` folder (a checkout of another
+    version) or a ``numpy.py`` where the command was typed would be what the workers import,
+    not what this process runs. It is started here with ``PYTHONSAFEPATH=1`` (no working
+    directory) and ``PYTHONPATH`` = this process's ``sys.path``, which the server (in
+    :mod:`imubench.runner.warm`) takes off its environment again, so its workers see the
+    environment of this process."""
+    from multiprocessing import forkserver
+
+    changed = {"PYTHONSAFEPATH": "1",
+               "PYTHONPATH": os.pathsep.join(p or os.getcwd() for p in sys.path)}
+    old = {k: os.environ.get(k) for k in changed}
+    os.environ.update(changed, **{SERVER_ENV_RESTORE: json.dumps(old)})
+    try:
+        forkserver.ensure_running()
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        os.environ.pop(SERVER_ENV_RESTORE, None)
 
 
 def start_pool_server() -> bool:
@@ -107,9 +144,6 @@ def start_pool_server() -> bool:
     ctx = pool_context()
     if ctx.get_start_method() != "forkserver":
         return False
-    from multiprocessing import forkserver
-
-    forkserver.ensure_running()
     return True
 
 

@@ -8,10 +8,14 @@ kernels its jobs call.
 """
 from __future__ import annotations
 
+import json
+import os
+
 from ..estimators.classical._common import tilt_q0
 from . import execute  # noqa: F401 - the job modules a worker runs (what the fork server is for)
+from .executors import SERVER_ENV_RESTORE
 
-__all__ = ["warm"]
+__all__ = ["warm", "restore_environment"]
 
 
 def warm() -> None:
@@ -24,4 +28,17 @@ def warm() -> None:
         pass
 
 
+def restore_environment() -> None:
+    """Put back the environment variables the server was started with in place of the parent's
+    (:func:`imubench.runner.executors._launch_server`: its import path), so that the workers and
+    whatever they start see the parent's environment."""
+    saved = os.environ.pop(SERVER_ENV_RESTORE, None)
+    for key, value in (json.loads(saved) if saved else {}).items():
+        if value is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = value
+
+
+restore_environment()
 warm()

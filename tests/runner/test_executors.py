@@ -300,3 +300,70 @@ def test_no_early_fork_server_with_one_cpu_or_spawned_workers(monkeypatch, no_se
     monkeypatch.setattr(executors, "default_jobs", lambda: 2)
     monkeypatch.setenv("IMUBENCH_START_METHOD", "spawn")
     assert executors.start_pool_server() is False and executors._SERVER_STATE == []
+
+
+_PATH_PROBE = '''
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+
+import helper_beside_the_script  # found through the script's folder, not the working directory
+
+from imubench.runner import executors
+
+
+def seen():
+    keys = ("PYTHONSAFEPATH", "PYTHONPATH", "IMUBENCH_SERVER_ENV_RESTORE", "IMUBENCH_TEST_MARK")
+    return sys.path, {k: os.environ.get(k) for k in keys}, helper_beside_the_script.VALUE
+
+
+if __name__ == "__main__":
+    ctx = executors.pool_context()
+    with ProcessPoolExecutor(1, mp_context=ctx) as pool:
+        path, env, value = pool.submit(seen).result()
+    mine = [p or os.getcwd() for p in sys.path]
+    print(ctx.get_start_method(), path[:len(mine)] == mine, env, value)
+'''
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the fork server is used on Linux only")
+def test_forked_workers_import_from_the_parents_path_and_see_its_environment(tmp_path):
+    """The fork server is started with the parent's import path in its environment
+    (executors._launch_server); it takes those variables off again, so its workers see the
+    parent's environment unchanged, and their path starts with the parent's (a script's own
+    modules beside it are found when it runs from another folder)."""
+    scripts, elsewhere = tmp_path / "scripts", tmp_path / "elsewhere"
+    scripts.mkdir()
+    elsewhere.mkdir()
+    (scripts / "probe.py").write_text(_PATH_PROBE)
+    (scripts / "helper_beside_the_script.py").write_text("VALUE = 'beside'\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONSAFEPATH", "PYTHONPATH")}
+    env["IMUBENCH_TEST_MARK"] = "kept"
+    res = subprocess.run([sys.executable, str(scripts / "probe.py")], cwd=elsewhere, env=env, capture_output=True,
+                         text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.strip().splitlines()[-1] == (
+        "forkserver True {'PYTHONSAFEPATH': None, 'PYTHONPATH': None, 'IMUBENCH_SERVER_ENV_RESTORE': None, "
+        "'IMUBENCH_TEST_MARK': 'kept'} beside"), res.stdout + res.stderr[-2000:]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the fork server is used on Linux only")
+def test_a_folder_named_imubench_where_the_command_runs_is_not_what_the_workers_import(tmp_path):
+    """`imubench run` typed in a folder holding another imubench (a checkout of another version):
+    the workers ran that code while this process planned with its own (the cache keys then
+    disagreed, so nothing was ever served from the cache, and the results were not the code's
+    the manifest names)."""
+    shadow = tmp_path / "imubench"
+    shadow.mkdir()
+    (shadow / "__init__.py").write_text("import os\nopen(os.environ['SHADOW_MARK'], 'w').write('imported')\n"
+                                        "raise ImportError('the folder in the working directory was imported')\n")
+    mark = tmp_path / "mark"
+    env = dict(os.environ, SHADOW_MARK=str(mark), IMUBENCH_CACHE=str(tmp_path / "cache"))
+    for out in ("a", "b"):
+        res = subprocess.run([str(Path(sys.executable).with_name("imubench")), "run", "-q", "-e", "madgwick", "-d",
+                              "synthetic", "-t", "static_tilted_100hz", "-j", "2", "--out", str(tmp_path / out)],
+                             cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+        assert res.returncode == 0, res.stdout + res.stderr[-2000:]
+    assert not mark.exists()
+    import json
+    assert json.loads((tmp_path / "b" / "manifest.json").read_text())["jobs_cached"] == 1
