@@ -141,10 +141,7 @@ def start_pool_server() -> bool:
     use two CPUs or more. Returns whether it started one; :func:`stop_pool_server` stops it."""
     if default_jobs() < 2 or start_method() != "forkserver" or _SERVER_STATE:
         return False
-    ctx = pool_context()
-    if ctx.get_start_method() != "forkserver":
-        return False
-    return True
+    return pool_context().get_start_method() == "forkserver"  # which starts it (_launch_server)
 
 
 def stop_pool_server() -> None:
