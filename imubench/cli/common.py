@@ -252,7 +252,9 @@ def preloading(on_progress, target):
     are done: pandas, plotting, statistics) in a background thread the first time the run
     reports a job left to compute: the imports then overlap the workers' start-up and the jobs
     instead of preceding or following them, and a run served from the cache never starts it.
-    Returns the callback and the list that receives the thread (join it before using them)."""
+    The command may import the same modules meanwhile (Python's import locks make it wait for
+    the thread's import, not import twice). Returns the callback and the list that receives the
+    thread, for the command to join before it exits."""
     started: list = []
 
     def wrapped(done: int, total: int, failed: int) -> None:

@@ -59,9 +59,14 @@ START_METHODS = ("forkserver", "spawn")
 def _foreign_server() -> bool:
     """Whether this process already runs a fork server that imubench did not start (one per
     process, started by other code with its own preload list and environment)."""
+    return _server_pid() is not None
+
+
+def _server_pid() -> int | None:
+    """The pid of this process's fork server (multiprocessing's private record), or None."""
     from multiprocessing import forkserver
 
-    return getattr(getattr(forkserver, "_forkserver", None), "_forkserver_pid", None) is not None
+    return getattr(getattr(forkserver, "_forkserver", None), "_forkserver_pid", None)
 
 
 def start_method() -> str:
@@ -114,9 +119,17 @@ def _launch_server() -> None:
     not what this process runs. It is started here with ``PYTHONSAFEPATH=1`` (no working
     directory) and ``PYTHONPATH`` = this process's ``sys.path``, which the server (in
     :mod:`imubench.runner.warm`) takes off its environment again, so its workers see the
-    environment of this process."""
+    environment of this process. A server that runs already is left as it is (no environment is
+    touched: another thread may be reading it)."""
     from multiprocessing import forkserver
 
+    pid = _server_pid()
+    if pid is not None:
+        try:
+            os.kill(pid, 0)
+            return
+        except OSError:  # gone: ensure_running below reaps it and starts a new one
+            pass
     changed = {"PYTHONSAFEPATH": "1",
                "PYTHONPATH": os.pathsep.join(p or os.getcwd() for p in sys.path)}
     old = {k: os.environ.get(k) for k in changed}
